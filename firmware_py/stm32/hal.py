@@ -1,0 +1,64 @@
+"""Hardware abstraction layer of the STM32 firmware: one small interface per boundary.
+
+The firmware app talks to the world only through these. ``hil_bridge`` provides an
+emulated (virtual-time) and a real (pyserial / python-can) implementation of each, in
+the manner of ArduPilot's ``AP_HAL`` and python-can's ``BusABC``.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+from protocols.frames import CanFrame
+
+
+class Clock(ABC):
+    """Monotonic time source. In lockstep it returns the scheduler's stopped clock."""
+
+    @abstractmethod
+    def micros(self) -> int:
+        """Current time [µs]."""
+
+
+class SerialPort(ABC):
+    """A UART: a byte stream in each direction."""
+
+    @abstractmethod
+    def write(self, data: bytes) -> int:
+        """Queue ``data`` for transmission; return the number of bytes accepted.
+
+        Bytes that do not fit the transmit buffer are dropped (and counted by the
+        implementation), as a DMA ring buffer on the MCU would do.
+        """
+
+    @abstractmethod
+    def read(self, max_bytes: int = 4096) -> bytes:
+        """Return the bytes received so far (at most ``max_bytes``), never blocking."""
+
+
+class CanPort(ABC):
+    """A CAN controller with a receive FIFO."""
+
+    @abstractmethod
+    def send(self, arbitration_id: int, data: bytes) -> bool:
+        """Queue one frame; return False (and count it) if the transmit mailbox is full."""
+
+    @abstractmethod
+    def recv(self) -> CanFrame | None:
+        """Return the oldest received frame, or None when the FIFO is empty. Never blocks."""
+
+
+class PwmOutput(ABC):
+    """Timer compare outputs: ``write`` stages one channel, ``push`` commits the tick.
+
+    As ArduPilot's ``RCOutput`` ``cork()``/``push()``: the channels written during one
+    tick reach the pins together.
+    """
+
+    @abstractmethod
+    def write(self, channel: int, pulse_us: int) -> None:
+        """Stage the pulse width [µs] of ``channel`` (0-based)."""
+
+    @abstractmethod
+    def push(self) -> None:
+        """Commit every staged channel at once."""
