@@ -1,0 +1,264 @@
+"""Scenario parameters declared with metadata (type, default, range, unit, description).
+
+As PX4's ``*_params.yaml``: every key a scenario file or ``--set`` may name is declared
+here once; loading refuses an unknown key, a wrong type or an out-of-range value with the
+key, the value and what is allowed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+ParamValue = bool | int | float | str | list[Any]
+
+
+@dataclass(frozen=True, slots=True)
+class Param:
+    """One declared scenario parameter."""
+
+    key: str  # dotted key, e.g. "plant.substep_us"
+    kind: type  # bool, int, float, str or list
+    default: ParamValue | None  # None: derived at run time (e.g. duration from trajectory)
+    description: str
+    unit: str = ""
+    minimum: float | None = None
+    maximum: float | None = None
+    choices: tuple[str, ...] = ()
+
+    def allowed(self) -> str:
+        """Human-readable statement of the allowed values."""
+        if self.choices:
+            return "one of " + ", ".join(repr(c) for c in self.choices)
+        name = {
+            bool: "true or false",
+            int: "an integer",
+            float: "a number",
+            str: "a string",
+            list: "a list",
+        }[self.kind]
+        lo = "" if self.minimum is None else f" >= {self.minimum:g}"
+        hi = "" if self.maximum is None else f" <= {self.maximum:g}"
+        rng = f"{lo}{' and' if lo and hi else ''}{hi}"
+        unit = f" [{self.unit}]" if self.unit else ""
+        return f"{name}{rng}{unit}"
+
+
+_P = Param
+PARAMS: tuple[Param, ...] = (
+    _P("name", str, "custom", "scenario name, used in reports"),
+    _P("description", str, "", "one line on what the scenario shows"),
+    _P(
+        "controller",
+        str,
+        "tds-leso-bsc",
+        "control law",
+        choices=("tds-leso-bsc", "leso-bsc", "bsc"),
+    ),
+    _P(
+        "firmware",
+        str,
+        "float",
+        "control-law implementation: float64 golden model or the fixed-point STM32 firmware",
+        choices=("float", "fixed"),
+    ),
+    _P(
+        "actuators",
+        str,
+        "ideal",
+        "ideal: the saturated τ acts on the plant directly (the "
+        "paper's tables); full: allocation → PWM → thrusters and servos → τ = B(γ)F",
+        choices=("ideal", "full"),
+    ),
+    _P(
+        "beta",
+        float,
+        1.0,
+        "amplitude β of the Eq. 48 disturbance (acceleration units)",
+        unit="m/s²",
+        minimum=0.0,
+        maximum=20.0,
+    ),
+    _P(
+        "duration_s",
+        float,
+        None,
+        "run length; default: the trajectory's (spiral 100 s, raster 220 s)",
+        unit="s",
+        minimum=0.02,
+        maximum=36000.0,
+    ),
+    _P("seed", int, 0, "seed of every random process in the run", minimum=0, maximum=2**63 - 1),
+    _P(
+        "settle_s",
+        float,
+        20.0,
+        "start of the 'settled' RMS window",
+        unit="s",
+        minimum=0.0,
+        maximum=36000.0,
+    ),
+    # trajectory
+    _P(
+        "trajectory.kind",
+        str,
+        "spiral",
+        "reference trajectory",
+        choices=("spiral", "raster", "helix", "waypoints", "hover"),
+    ),
+    _P("trajectory.radius_m", float, 2.0, "helix radius", unit="m", minimum=0.05, maximum=1000.0),
+    _P(
+        "trajectory.period_s",
+        float,
+        30.0,
+        "helix period of one turn",
+        unit="s",
+        minimum=1.0,
+        maximum=36000.0,
+    ),
+    _P(
+        "trajectory.climb_m_s",
+        float,
+        -0.1,
+        "helix climb rate (negative dives)",
+        unit="m/s",
+        minimum=-1.0,
+        maximum=1.0,
+    ),
+    _P(
+        "trajectory.direction",
+        int,
+        1,
+        "helix turn direction: +1 counter-clockwise, -1 clockwise",
+        minimum=-1,
+        maximum=1,
+    ),
+    _P("trajectory.center", list, [0.0, 0.0, 0.0], "helix centre [x, y, z]", unit="m"),
+    _P(
+        "trajectory.waypoints",
+        list,
+        [[0.0, 0.0, -1.0], [10.0, 0.0, -1.0]],
+        "polyline [[x, y, z], ...]",
+        unit="m",
+    ),
+    _P(
+        "trajectory.speed_m_s",
+        float,
+        0.3,
+        "waypoint polyline speed",
+        unit="m/s",
+        minimum=0.01,
+        maximum=1.0,
+    ),
+    _P(
+        "trajectory.hold",
+        list,
+        [0.0, 0.0, -1.0, 0.0],
+        "hover pose [x, y, z, θ]",
+        unit="m, m, m, rad",
+    ),
+    # initial state of the plant (default: the paper's start for the trajectory)
+    _P("initial.x", float, None, "initial x", unit="m", minimum=-1e4, maximum=1e4),
+    _P("initial.y", float, None, "initial y", unit="m", minimum=-1e4, maximum=1e4),
+    _P("initial.z", float, None, "initial z (z up)", unit="m", minimum=-1e4, maximum=1e4),
+    _P("initial.theta", float, None, "initial yaw", unit="rad", minimum=-100.0, maximum=100.0),
+    # plant
+    _P(
+        "plant.substep_us",
+        int,
+        2000,
+        "RK4 substep; must divide the 20,000 µs tick",
+        unit="µs",
+        minimum=50,
+        maximum=20000,
+    ),
+    _P(
+        "uncertainty.damping_scale",
+        float,
+        1.0,
+        "plant damping a1,a2,b1,b2,c1,c2 = nominal × this",
+        minimum=0.0,
+        maximum=10.0,
+    ),
+    _P(
+        "uncertainty.gain_scale",
+        float,
+        1.0,
+        "plant input gains a3,b3,c3 = nominal × this",
+        minimum=0.1,
+        maximum=10.0,
+    ),
+    _P(
+        "uncertainty.random_rel",
+        float,
+        0.0,
+        "each plant coefficient × (1 + U(−rel, rel)), seeded",
+        minimum=0.0,
+        maximum=0.9,
+    ),
+    _P(
+        "disturbance.current",
+        list,
+        [0.0, 0.0, 0.0],
+        "constant water current [vx, vy, vz]",
+        unit="m/s",
+    ),
+    _P(
+        "disturbance.gm_sigma",
+        list,
+        [0.0, 0.0, 0.0],
+        "Gauss–Markov disturbance std [surge, yaw, heave]",
+        unit="m/s², rad/s², m/s²",
+    ),
+    _P(
+        "disturbance.gm_tau_s",
+        float,
+        5.0,
+        "Gauss–Markov correlation time",
+        unit="s",
+        minimum=0.01,
+        maximum=3600.0,
+    ),
+    # sensors
+    _P(
+        "sensors.position_period_us",
+        int,
+        20000,
+        "global position fix period",
+        unit="µs",
+        minimum=1000,
+        maximum=1_000_000,
+    ),
+    _P(
+        "sensors.position_noise_m",
+        float,
+        0.0,
+        "position fix noise std",
+        unit="m",
+        minimum=0.0,
+        maximum=10.0,
+    ),
+    _P(
+        "sensors.yaw_noise_rad",
+        float,
+        0.0,
+        "IMU yaw noise std",
+        unit="rad",
+        minimum=0.0,
+        maximum=1.0,
+    ),
+    _P(
+        "sensors.depth_noise_m",
+        float,
+        0.0,
+        "pressure-sensor depth noise std",
+        unit="m",
+        minimum=0.0,
+        maximum=10.0,
+    ),
+    # output
+    _P("output.figures", bool, True, "write PNG figures"),
+    _P("output.timeseries", str, "npz", "time-series file format", choices=("npz", "csv")),
+)
+
+PARAMS_BY_KEY: dict[str, Param] = {p.key: p for p in PARAMS}
