@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import math
+import numbers
 
 from sim_plant.errors import PlantParameterError
 
 
 def finite(name: str, value: float) -> float:
     """Return ``value`` as a float, or raise if it is not a finite real number."""
-    if isinstance(value, bool) or not isinstance(value, int | float):
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise PlantParameterError(name, value, "a finite real number")
     if not math.isfinite(value):
         raise PlantParameterError(name, value, "a finite real number")
@@ -43,8 +44,8 @@ def non_positive(name: str, value: float) -> float:
 def integer(name: str, value: int, low: int, high: int | None = None) -> int:
     """Return ``value`` if it is an int in [low, high] (high None: unbounded)."""
     allowed = f"an integer in [{low}, {high}]" if high is not None else f"an integer ≥ {low}"
-    if isinstance(value, bool) or not isinstance(value, int):
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
         raise PlantParameterError(name, value, allowed)
     if value < low or (high is not None and value > high):
         raise PlantParameterError(name, value, allowed)
-    return value
+    return int(value)

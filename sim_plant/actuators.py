@@ -18,7 +18,7 @@ numbers, :class:`ActuatorParams`):
 
   and the thrust follows F_cmd with a first-order lag, time constant 0.05 s (integrated
   exactly per substep: F ← F_cmd + (F - F_cmd) e^{-Δt/0.05}).
-- Servo: 500-2500 µs for -90°..+90° (1500 µs = 0°, 1000 µs per 180°), γ = (p - 1500) π/1000
+- Servo: 500-2500 µs for -90°..+90° (1500 µs = 0°, 1000 µs per 90°), γ = (p - 1500) π/2000
   [rad], the same sign on every channel; the angle moves toward its target at most
   10.47 rad/s (600°/s); the ankle joints stop mechanically at ±π/6.
 
@@ -104,7 +104,7 @@ class ActuatorParams:
     servo_min_us: int = 500  # [µs] -90°
     servo_center_us: int = 1500  # [µs] 0°
     servo_max_us: int = 2500  # [µs] +90°
-    servo_us_per_rad: float = 1000.0 / math.pi  # [µs/rad] 1000 µs per 180°
+    servo_us_per_rad: float = 2000.0 / math.pi  # [µs/rad] 500-2500 µs span -90°..+90°
     servo_signal_min_us: int = 400  # [µs] shorter pulses are no signal → hold
     servo_signal_max_us: int = 2600  # [µs] longer pulses are no signal → hold
     servo_slew_rad_s: float = 10.47  # [rad/s] 600°/s

@@ -1,7 +1,7 @@
 """Disturbances acting on the plant: additive accelerations Ω and a water current V.
 
-A disturbance contributes two time functions, both in world-independent units the
-dynamics take directly (SPEC §1, Eq. 41):
+A disturbance contributes two functions of time, in the units the dynamics take
+directly (SPEC §1, Eq. 41):
 
 - ``omega(t_us)`` → (Ωu, Ωr, Ωw) in ACCELERATION units (m/s², rad/s², m/s²), added to
   u̇, ṙ, ẇ. (Read as forces, Eq. 48's β = 5 would exceed the thrust bound.)
@@ -36,6 +36,11 @@ EQ48_PERIOD_S = 150.0  # [s] period of sin(πt/75)
 GAUSS_MARKOV_BLOCK = 256  # [updates] noise drawn per generator call (fixes the stream)
 
 _ZERO3: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+def _check_time(t_us: int) -> None:
+    if isinstance(t_us, bool) or not isinstance(t_us, int) or t_us < 0:
+        raise PlantInputError("t_us", t_us, "an integer time ≥ 0 [µs]")
 
 
 def _check_substeps(t0_us: int, h_us: int, n: int) -> None:
@@ -170,11 +175,11 @@ class ConstantCurrent(Disturbance):
 
 
 def _per_channel(name: str, value: float | Sequence[float]) -> tuple[float, float, float]:
-    if isinstance(value, int | float):
-        return (value, value, value)
-    if isinstance(value, str) or not isinstance(value, Sequence) or len(value) != 3:
-        raise PlantParameterError(name, value, "one number or three (surge, yaw, heave)")
-    return (value[0], value[1], value[2])
+    if isinstance(value, Sequence) and not isinstance(value, str):
+        if len(value) != 3:
+            raise PlantParameterError(name, value, "one number or three (surge, yaw, heave)")
+        return (value[0], value[1], value[2])
+    return (value, value, value)  # each one checked by the caller
 
 
 class GaussMarkov(Disturbance):
@@ -261,14 +266,12 @@ class GaussMarkov(Disturbance):
 
     def omega(self, t_us: int) -> Omega:
         """b_k with k = ⌊t / T⌋."""
-        if t_us < 0:
-            raise PlantInputError("t_us", t_us, "a time ≥ 0 [µs]")
+        _check_time(t_us)
         return self.value(t_us // self.update_period_us)
 
     def omega_before(self, t_us: int) -> Omega:
         """b_k held just before ``t_us``: k = ⌈t / T⌉ - 1 (b_0 at t = 0)."""
-        if t_us < 0:
-            raise PlantInputError("t_us", t_us, "a time ≥ 0 [µs]")
+        _check_time(t_us)
         return self.value(max(t_us - 1, 0) // self.update_period_us)
 
 

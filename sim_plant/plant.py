@@ -20,6 +20,7 @@ nominal coefficients sees u̇ - a3_nominal τu instead: compute it from ``accele
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -55,7 +56,7 @@ def _initial_state(initial: PlantState | Sequence[float]) -> PlantState:
         state = PlantState.at_rest(*initial)
     for name in ("x", "y", "z", "theta", "u", "r", "w"):
         v = getattr(state, name)
-        if not isinstance(v, int | float) or not math.isfinite(v):
+        if not isinstance(v, numbers.Real) or not math.isfinite(v):
             raise PlantParameterError(f"initial.{name}", v, "a finite number")
     return state
 
@@ -169,7 +170,7 @@ class Plant:
         """Hold τ = (τu [N], τw [N], τr [N·m]) for ``duration_us``; return the new state."""
         n = self._substeps(duration_us)
         for name, v in (("tau_u", tau_u), ("tau_w", tau_w), ("tau_r", tau_r)):
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v):
                 raise PlantInputError(name, v, "a finite number")
         tau: Tau = (float(tau_u), float(tau_w), float(tau_r))
         return self._advance([tau] * n, n)

@@ -107,7 +107,7 @@ R = TypeVar("R")
 class _SampledSensor(ABC, Generic[R]):
     """Sample grid, latency queue and seeded noise shared by the sensors."""
 
-    def __init__(self, params: SensorParams | None, seed: int) -> None:
+    def __init__(self, params: SensorParams | None = None, seed: int = 0) -> None:
         self.params = params if params is not None else SensorParams()
         self.seed = integer("seed", seed, 0)
         self._rng = np.random.default_rng(self.seed)
