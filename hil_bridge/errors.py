@@ -26,3 +26,35 @@ class LinkError(BridgeError):
 
 class RecordingError(BridgeError):
     """An MCAP recording cannot be written, read or replayed."""
+
+
+class LinkConfigError(LinkError, ValueError):
+    """A link, bus or transport parameter is out of its allowed range."""
+
+
+class FrameError(LinkError, ValueError):
+    """A frame handed to a link cannot be carried (identifier or length out of range)."""
+
+
+class PeerClosedError(LinkError):
+    """The other end of a real-time link (pty, socket) went away."""
+
+
+class BackendError(LinkError, ValueError):
+    """A transport backend name is unknown or its options are wrong."""
+
+
+class SchedulerError(BridgeError, ValueError):
+    """An event was scheduled in the past, or a period/phase is not allowed."""
+
+
+class StopRun(BridgeError):  # noqa: N818  # a clean stop, not an error
+    """Raised by a scheduled callback to end ``run_until`` cleanly (not a failure)."""
+
+
+class RecordingInterrupted(RecordingError):  # noqa: N818  # a signal, not a fault
+    """SIGTERM arrived while recording; the file was finished before this was raised."""
+
+    def __init__(self, signum: int) -> None:
+        self.signum = signum
+        super().__init__(f"recording interrupted by signal {signum}; the file was finished")
