@@ -21,3 +21,12 @@ class ParameterError(FirmwareError, ValueError):
 
 class TrajectoryError(FirmwareError, ValueError):
     """A trajectory definition cannot produce a feasible reference."""
+
+
+class QFormatError(ParameterError):
+    """A fixed-point format, shift or table index is outside what a primitive supports.
+
+    Raised for programming errors that a C compiler would reject or that are undefined
+    behaviour in C (a shift count out of range, a Q format with too many fraction bits,
+    a counter index outside the counter array). Arithmetic on valid operands never raises.
+    """
