@@ -19,3 +19,7 @@ class DatabaseError(ProtocolError):
 
 class BudgetError(ProtocolError):
     """A link configuration does not fit its per-tick budget."""
+
+
+class LogFormatError(ProtocolError, ValueError):
+    """A log line or record (candump ``.log``, MAVLink tlog) is malformed."""

@@ -1,0 +1,584 @@
+"""MAVLink 2 codec of the Jetson ↔ STM32 UART: signed encoder and a counting receiver.
+
+No I/O: :class:`MavlinkEncoder` turns typed records (:mod:`protocols.mavlink_messages`)
+into frame bytes through pymavlink's ``MAVLink(file)`` with an in-memory write collector;
+:class:`MavlinkReceiver` takes byte chunks (``feed(bytes) -> list[Received]``) and returns
+the frames that passed every check, dropping and counting the others by kind.
+
+Why an own framer in front of pymavlink: pymavlink's parser consumes the whole span a
+corrupted header claims, so a valid frame inside a truncated one is lost; and its signing
+check (2.4.50) stores a frame's timestamp before verifying the signature, so one forged
+frame with a far-future timestamp locks the genuine sender out. This receiver finds frame
+starts itself (resyncing one byte after a failed candidate), checks the CRC with the
+message's CRC_EXTRA, verifies the signature FIRST and only then updates the per-stream
+timestamp, and hands the verified frame to pymavlink's ``parse_buffer`` to decode.
+
+Signing (MAVLink 2): signature = first 6 bytes of SHA-256(key ‖ frame[0 : end of
+timestamp]), i.e. over the secret key, the whole frame from the 0xFD magic through the
+CRC, the link id byte and the 6-byte little-endian timestamp. Timestamps count 10 µs since
+2015-01-01T00:00:00Z and must strictly increase per (link id, system id, component id).
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Iterable
+from dataclasses import dataclass, fields, replace
+from enum import StrEnum
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from protocols.errors import EncodeError, ProtocolError
+from protocols.mavlink_messages import (
+    DEFAULT_LIMITS,
+    Attitude,
+    CommandAck,
+    CommandLong,
+    DebugVect,
+    FieldLimits,
+    Heartbeat,
+    LocalPositionNed,
+    MavMessage,
+    PositionTargetLocalNed,
+    ServoOutputRaw,
+    SysStatus,
+    VisionPositionEstimate,
+)
+
+MAGIC_V2 = 0xFD  # MAVLink 2 start-of-frame
+HEADER_LEN = 10  # [B] magic, len, incompat, compat, seq, sysid, compid, msgid (3 B)
+CRC_LEN = 2  # [B]
+SIGNATURE_LEN = 13  # [B] link id (1) + timestamp (6) + signature (6)
+MAX_FRAME_LEN = HEADER_LEN + 255 + CRC_LEN + SIGNATURE_LEN  # [B] 280
+IFLAG_SIGNED = mavlink2.MAVLINK_IFLAG_SIGNED  # the only incompat flag MAVLink 2 defines
+KEY_LEN = 32  # [B] signing secret key
+
+# 2024-01-01T00:00:00Z in signing units (10 µs since 2015-01-01): 3287 days. A fixed start
+# keeps runs bit-identical; timestamps then advance with simulated time.
+DEFAULT_INITIAL_TIMESTAMP = 3287 * 86_400 * 100_000  # [10 µs]
+NEW_STREAM_WINDOW = 6_000_000  # [10 µs] a new stream may start ≤ 60 s behind (as pymavlink)
+TIMESTAMP_MAX = (1 << 48) - 1  # [10 µs] 48-bit field
+# A published development key: deterministic runs and tests. Replace it on real hardware.
+DEFAULT_SIGNING_KEY = hashlib.sha256(b"tasr-fil development link key").digest()
+
+STM32_SYSTEM_ID = 1  # the vehicle
+STM32_COMPONENT_ID = mavlink2.MAV_COMP_ID_AUTOPILOT1  # 1
+JETSON_SYSTEM_ID = 1  # same vehicle
+JETSON_COMPONENT_ID = mavlink2.MAV_COMP_ID_ONBOARD_COMPUTER  # 191
+
+
+class Direction(StrEnum):
+    """Direction of the UART link."""
+
+    JETSON_TO_STM32 = "jetson_to_stm32"
+    STM32_TO_JETSON = "stm32_to_jetson"
+
+
+LINK_MESSAGES: dict[Direction, tuple[type[MavMessage], ...]] = {
+    Direction.JETSON_TO_STM32: (
+        Heartbeat,
+        PositionTargetLocalNed,
+        VisionPositionEstimate,
+        CommandLong,
+    ),
+    Direction.STM32_TO_JETSON: (
+        Heartbeat,
+        Attitude,
+        LocalPositionNed,
+        ServoOutputRaw,
+        SysStatus,
+        DebugVect,
+        CommandAck,
+    ),
+}
+
+# Signed by default: every message that changes the receiver's state. Heartbeats and
+# telemetry change none (liveness is judged from the signed reference stream), so they go
+# unsigned and save 13 B each.
+DEFAULT_SIGNED: dict[Direction, frozenset[str]] = {
+    Direction.JETSON_TO_STM32: frozenset(
+        {"SET_POSITION_TARGET_LOCAL_NED", "VISION_POSITION_ESTIMATE", "COMMAND_LONG"}
+    ),
+    Direction.STM32_TO_JETSON: frozenset({"COMMAND_ACK"}),
+}
+
+
+def _check_key(key: bytes) -> None:
+    if not isinstance(key, bytes) or len(key) != KEY_LEN:
+        raise ProtocolError(
+            f"signing key of {len(key) if isinstance(key, bytes) else type(key).__name__} "
+            f"is not allowed: exactly {KEY_LEN} bytes"
+        )
+
+
+@dataclass(frozen=True, slots=True)
+class SigningConfig:
+    """MAVLink 2 signing parameters of one endpoint."""
+
+    key: bytes = DEFAULT_SIGNING_KEY  # 32-byte secret shared by both ends
+    link_id: int = 0  # this sender's link id (0..255)
+    initial_timestamp: int = DEFAULT_INITIAL_TIMESTAMP  # [10 µs since 2015-01-01] at t = 0
+
+    def __post_init__(self) -> None:
+        _check_key(self.key)
+        if not 0 <= self.link_id <= 0xFF:
+            raise ProtocolError(f"signing link_id {self.link_id} is not allowed: 0..255")
+        if not 0 <= self.initial_timestamp <= TIMESTAMP_MAX:
+            raise ProtocolError(
+                f"signing initial_timestamp {self.initial_timestamp} is not allowed: "
+                f"0..{TIMESTAMP_MAX} (48 bits)"
+            )
+
+
+DEFAULT_SIGNING = SigningConfig()  # development key, link 0, fixed initial timestamp
+
+
+def frame_signature(key: bytes, signed_span: bytes) -> bytes:
+    """The 6-byte signature of ``signed_span`` = frame from magic through the timestamp."""
+    return hashlib.sha256(key + signed_span).digest()[:6]
+
+
+class _WriteCollector:
+    """The ``file`` pymavlink writes to: keeps the last frame instead of doing I/O."""
+
+    __slots__ = ("last",)
+
+    def __init__(self) -> None:
+        self.last = b""
+
+    def write(self, data: bytes) -> None:
+        self.last = bytes(data)
+
+
+class MavlinkEncoder:
+    """Encodes records into MAVLink 2 frames of one (system, component) sender.
+
+    Owns the sequence number and the signing timestamp, which advances with the simulated
+    time given to :meth:`encode`: ``max(previous + 1, initial_timestamp + t_us // 10)``.
+    """
+
+    def __init__(
+        self,
+        system_id: int,
+        component_id: int,
+        signing: SigningConfig | None = None,
+        signed_messages: Iterable[str] = (),
+        limits: FieldLimits = DEFAULT_LIMITS,
+    ) -> None:
+        for name, value in (("system_id", system_id), ("component_id", component_id)):
+            if not 0 <= value <= 0xFF:
+                raise ProtocolError(f"MAVLink {name} {value} is not allowed: 0..255")
+        self._signed = frozenset(signed_messages)
+        if self._signed and signing is None:
+            raise ProtocolError(
+                f"signed messages {sorted(self._signed)} need a SigningConfig: none given"
+            )
+        self._signing = signing
+        self._limits = limits
+        self._out = _WriteCollector()
+        self._mav = mavlink2.MAVLink(self._out, srcSystem=system_id, srcComponent=component_id)
+        if signing is not None:
+            self._mav.signing.secret_key = signing.key
+            self._mav.signing.link_id = signing.link_id
+            self._mav.signing.timestamp = signing.initial_timestamp
+
+    @property
+    def seq(self) -> int:
+        """Sequence number the next frame will carry."""
+        return int(self._mav.seq)
+
+    @property
+    def signing_timestamp(self) -> int:
+        """Lowest signing timestamp the next signed frame may carry [10 µs]."""
+        return int(self._mav.signing.timestamp)
+
+    def is_signed(self, record: MavMessage) -> bool:
+        """Whether this encoder signs ``record``'s message type by default."""
+        return record.msg_name() in self._signed
+
+    def encode(
+        self, record: MavMessage, t_us: int, *, validate: bool = True, sign: bool | None = None
+    ) -> bytes:
+        """One MAVLink 2 frame carrying ``record`` sent at simulated time ``t_us``.
+
+        ``validate`` applies the receiver's field checks first (EncodeError names the field);
+        pass False only to inject bad values. ``sign`` overrides the signing policy.
+        """
+        if t_us < 0:
+            raise EncodeError(f"t_us = {t_us} is not allowed: time must be ≥ 0 µs")
+        record.check_representable()
+        if validate:
+            problem = record.check(self._limits)
+            if problem is not None:
+                raise EncodeError(str(problem))
+        do_sign = self.is_signed(record) if sign is None else sign
+        if do_sign:
+            if self._signing is None:
+                raise EncodeError(f"{record.msg_name()} must be signed: no SigningConfig given")
+            stamp = self._signing.initial_timestamp + t_us // 10
+            self._mav.signing.timestamp = max(int(self._mav.signing.timestamp), stamp)
+            if self._mav.signing.timestamp > TIMESTAMP_MAX:
+                raise EncodeError("signing timestamp exceeds 48 bits")
+        self._mav.signing.sign_outgoing = do_sign
+        self._mav.send(record.to_mavlink())
+        return self._out.last
+
+
+@dataclass(frozen=True, slots=True)
+class Received:
+    """A frame that passed every check, decoded."""
+
+    message: MavMessage  # typed record (NED, MAVLink units)
+    system_id: int
+    component_id: int
+    seq: int
+    signed: bool  # True when the signature was verified
+    link_id: int | None  # signing link id (signed frames only)
+    signing_timestamp: int | None  # [10 µs] (signed frames only)
+    frame: bytes  # the raw frame
+
+
+@dataclass(slots=True)
+class MavlinkRxCounters:
+    """What the receiver saw; every dropped frame is counted under exactly one kind.
+
+    A corrupted frame that contains 0xFD bytes is still counted once: failed candidates
+    starting inside the span a failed candidate claimed are not counted again.
+    """
+
+    frames_ok: int = 0  # delivered
+    bytes_skipped: int = 0  # bytes discarded while hunting for frame starts
+    crc_error: int = 0  # checksum (with CRC_EXTRA) mismatch
+    unknown_id: int = 0  # message id not expected on this link direction
+    bad_length: int = 0  # payload length 0 or longer than the message's
+    bad_flags: int = 0  # incompat flags other than SIGNED
+    unsigned: int = 0  # unsigned frame of a message that must be signed
+    bad_signature: int = 0  # signature does not verify with the key
+    replayed: int = 0  # signing timestamp not newer than the stream's last (or too old)
+    non_finite: int = 0  # NaN/Inf in a checked float field
+    out_of_range: int = 0  # checked field outside its limits or enum
+    wrong_target: int = 0  # addressed to another system/component
+    seq_lost: int = 0  # sequence numbers never received as authentic frames
+
+    @property
+    def dropped(self) -> int:
+        """Frames dropped, all kinds (seq_lost and bytes_skipped excluded)."""
+        return (
+            self.crc_error
+            + self.unknown_id
+            + self.bad_length
+            + self.bad_flags
+            + self.unsigned
+            + self.bad_signature
+            + self.replayed
+            + self.non_finite
+            + self.out_of_range
+            + self.wrong_target
+        )
+
+    def as_dict(self) -> dict[str, int]:
+        """Counters by name (for recording)."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+def _crc16(data: bytes) -> int:
+    """CRC-16/MCRF4XX (X.25) of MAVLink, through pymavlink's fast or pure implementation."""
+    return int(mavlink2.x25crc(data).crc)
+
+
+@dataclass(frozen=True, slots=True)
+class _Spec:
+    record: type[MavMessage]
+    crc_extra: int
+    max_len: int
+    mav_class: type[mavlink2.MAVLink_message]
+
+    @property
+    def extra_byte(self) -> bytes:
+        return bytes((self.crc_extra,))
+
+
+class MavlinkReceiver:
+    """Streaming MAVLink 2 receiver of one link direction; pure (no I/O, no clock).
+
+    ``accepted`` are the record types expected on the link; frames of any other id are
+    dropped as ``unknown_id``. With a ``key``, signed frames are verified (and messages in
+    ``require_signed`` must be signed); without one, signatures are not checked and
+    ``require_signed`` must be empty. Addressed messages must target (``system_id``,
+    ``component_id``); a target component of 0 (all components) is accepted.
+    MAVLink 1 frames (0xFE) are not part of the link and are skipped as bytes.
+    """
+
+    def __init__(
+        self,
+        accepted: Iterable[type[MavMessage]],
+        system_id: int,
+        component_id: int,
+        *,
+        key: bytes | None = DEFAULT_SIGNING_KEY,
+        require_signed: Iterable[str] = (),
+        initial_timestamp: int = DEFAULT_INITIAL_TIMESTAMP,
+        limits: FieldLimits = DEFAULT_LIMITS,
+    ) -> None:
+        self._specs: dict[int, _Spec] = {}
+        for rec in accepted:
+            cls = rec.MAV_CLASS
+            self._specs[int(cls.id)] = _Spec(rec, int(cls.crc_extra), int(cls.unpacker.size), cls)
+        self._require = frozenset(require_signed)
+        unknown = self._require - {s.record.msg_name() for s in self._specs.values()}
+        if unknown:
+            raise ProtocolError(
+                f"require_signed names {sorted(unknown)} not accepted on this link: allowed "
+                f"{sorted(s.record.msg_name() for s in self._specs.values())}"
+            )
+        if key is not None:
+            _check_key(key)
+        elif self._require:
+            raise ProtocolError("require_signed needs a signing key: none given")
+        self._key = key
+        self._system_id = system_id
+        self._component_id = component_id
+        self._limits = limits
+        self._now = initial_timestamp  # [10 µs] newest verified timestamp (or the start)
+        self._stream_ts: dict[tuple[int, int, int], int] = {}
+        self._last_seq: dict[tuple[int, int], int] = {}
+        self._buf = bytearray()
+        self._bad_until = 0  # buffer index before which failed candidates are not recounted
+        self._c = MavlinkRxCounters()
+        self._rescan = False  # set by _accept: rescan the signature block of a refused frame
+        self._mav = self._new_parser()
+        self.last_drop = ""  # why the most recent frame was dropped (diagnostics)
+
+    @staticmethod
+    def _new_parser() -> mavlink2.MAVLink:
+        mav = mavlink2.MAVLink(None)
+        mav.robust_parsing = True
+        return mav
+
+    @property
+    def counters(self) -> MavlinkRxCounters:
+        """A snapshot of the counters."""
+        return replace(self._c)
+
+    @property
+    def pending_bytes(self) -> int:
+        """Bytes held waiting for the rest of a frame."""
+        return len(self._buf)
+
+    def _fail(self, start: int, span: int, kind: str, why: str) -> None:
+        """Count a failed candidate once per corrupted region."""
+        if start >= self._bad_until:
+            setattr(self._c, kind, getattr(self._c, kind) + 1)
+            self.last_drop = why
+        self._bad_until = max(self._bad_until, start + span)
+
+    def _drop(self, kind: str, why: str) -> None:
+        setattr(self._c, kind, getattr(self._c, kind) + 1)
+        self.last_drop = why
+
+    def feed(self, data: bytes) -> list[Received]:
+        """Take the next chunk of bytes; return the frames completed by it that passed."""
+        buf = self._buf
+        buf += data
+        out: list[Received] = []
+        pos = 0
+        n = len(buf)
+        while True:
+            i = buf.find(MAGIC_V2, pos)
+            if i < 0:
+                self._c.bytes_skipped += n - pos
+                pos = n
+                break
+            self._c.bytes_skipped += i - pos
+            pos = i
+            if n - pos < HEADER_LEN:
+                break
+            mlen = buf[pos + 1]
+            iflags = buf[pos + 2]
+            signed = bool(iflags & IFLAG_SIGNED)
+            total = HEADER_LEN + mlen + CRC_LEN + (SIGNATURE_LEN if signed else 0)
+            if iflags & ~IFLAG_SIGNED:
+                self._fail(pos, total, "bad_flags", f"incompat flags 0x{iflags:02x}")
+                self._c.bytes_skipped += 1
+                pos += 1
+                continue
+            msgid = buf[pos + 7] | (buf[pos + 8] << 8) | (buf[pos + 9] << 16)
+            spec = self._specs.get(msgid)
+            if spec is None:
+                self._fail(pos, total, "unknown_id", f"message id {msgid} not on this link")
+                self._c.bytes_skipped += 1
+                pos += 1
+                continue
+            if mlen == 0 or mlen > spec.max_len:
+                self._fail(
+                    pos,
+                    total,
+                    "bad_length",
+                    f"{spec.record.msg_name()} payload {mlen} B: allowed 1..{spec.max_len}",
+                )
+                self._c.bytes_skipped += 1
+                pos += 1
+                continue
+            if n - pos < total:
+                break  # wait for the rest
+            end_crc = pos + HEADER_LEN + mlen
+            crc = _crc16(bytes(buf[pos + 1 : end_crc]) + spec.extra_byte)
+            if crc != buf[end_crc] | (buf[end_crc + 1] << 8):
+                self._fail(pos, total, "crc_error", f"{spec.record.msg_name()} CRC mismatch")
+                self._c.bytes_skipped += 1
+                pos += 1
+                continue
+            frame = bytes(buf[pos : pos + total])
+            got = self._accept(frame, spec, signed)
+            if got is None and self._rescan:
+                # The signature block may hold the start of the next frame (a frame cut
+                # short in its signature): rescan it, without recounting candidates in it.
+                self._bad_until = pos + total
+                pos = end_crc + CRC_LEN
+                continue
+            pos += total
+            self._bad_until = pos  # a valid frame ends any corrupted region
+            if got is not None:
+                out.append(got)
+        del buf[:pos]
+        self._bad_until = max(0, self._bad_until - pos)
+        return out
+
+    def _accept(self, frame: bytes, spec: _Spec, signed: bool) -> Received | None:
+        """Checks after the CRC: signing, sequence, decoding, targets, field values."""
+        name = spec.record.msg_name()
+        sysid, compid, seq = frame[5], frame[6], frame[4]
+        link_id: int | None = None
+        stamp: int | None = None
+        verified = False
+        self._rescan = False
+        if signed and self._key is not None:
+            link_id = frame[-13]
+            stamp = int.from_bytes(frame[-12:-6], "little")
+            # Signature first: a forged frame must not touch the stream's timestamp.
+            if frame_signature(self._key, frame[:-6]) != frame[-6:]:
+                self._drop("bad_signature", f"{name} signature does not verify")
+                self._rescan = True
+                return None
+            key = (link_id, sysid, compid)
+            last = self._stream_ts.get(key)
+            if (last is not None and stamp <= last) or (
+                last is None and stamp + NEW_STREAM_WINDOW < self._now
+            ):
+                self._drop("replayed", f"{name} signing timestamp {stamp} not newer")
+                self._rescan = True
+                return None
+            self._stream_ts[key] = stamp
+            self._now = max(self._now, stamp)
+            verified = True
+        elif not signed and name in self._require:
+            self._drop("unsigned", f"{name} must be signed")
+            return None
+        # Authentic from here: its sequence number counts as received.
+        skey = (sysid, compid)
+        prev = self._last_seq.get(skey)
+        if prev is not None:
+            self._c.seq_lost += (seq - prev - 1) & 0xFF
+        self._last_seq[skey] = seq
+        msgs = self._mav.parse_buffer(frame)
+        if (
+            msgs is None
+            or len(msgs) != 1
+            or not isinstance(msgs[0], spec.mav_class)
+            or self._mav.buf_len() != 0
+        ):
+            self._mav = self._new_parser()  # cannot happen after our checks; stay safe
+            self._drop("out_of_range", f"{name} payload did not decode")
+            return None
+        try:
+            record = spec.record.from_mavlink(msgs[0])
+        except (EncodeError, ValueError, TypeError) as err:
+            self._drop("out_of_range", f"{name}: {err}")
+            return None
+        problem = record.check(self._limits)
+        if problem is not None:
+            self._drop(problem.kind, str(problem))
+            return None
+        targets = record.targets()
+        if targets is not None and (
+            targets[0] != self._system_id or targets[1] not in (self._component_id, 0)
+        ):
+            self._drop(
+                "wrong_target",
+                f"{name} for {targets[0]}/{targets[1]}: this is "
+                f"{self._system_id}/{self._component_id}",
+            )
+            return None
+        self._c.frames_ok += 1
+        return Received(record, sysid, compid, seq, verified, link_id, stamp, frame)
+
+
+# --- The project's two endpoints ---------------------------------------------------------
+
+
+def jetson_encoder(
+    signing: SigningConfig | None = DEFAULT_SIGNING,
+    signed_messages: Iterable[str] | None = None,
+    limits: FieldLimits = DEFAULT_LIMITS,
+) -> MavlinkEncoder:
+    """Encoder of the Jetson (system 1, component 191), signing the default set."""
+    signed = (
+        DEFAULT_SIGNED[Direction.JETSON_TO_STM32] if signed_messages is None else signed_messages
+    )
+    return MavlinkEncoder(JETSON_SYSTEM_ID, JETSON_COMPONENT_ID, signing, signed, limits)
+
+
+def stm32_encoder(
+    signing: SigningConfig | None = DEFAULT_SIGNING,
+    signed_messages: Iterable[str] | None = None,
+    limits: FieldLimits = DEFAULT_LIMITS,
+) -> MavlinkEncoder:
+    """Encoder of the STM32 (system 1, component 1), signing the default set."""
+    signed = (
+        DEFAULT_SIGNED[Direction.STM32_TO_JETSON] if signed_messages is None else signed_messages
+    )
+    return MavlinkEncoder(STM32_SYSTEM_ID, STM32_COMPONENT_ID, signing, signed, limits)
+
+
+def stm32_receiver(
+    key: bytes | None = DEFAULT_SIGNING_KEY,
+    require_signed: Iterable[str] | None = None,
+    initial_timestamp: int = DEFAULT_INITIAL_TIMESTAMP,
+    limits: FieldLimits = DEFAULT_LIMITS,
+) -> MavlinkReceiver:
+    """The STM32's receiver of the Jetson → STM32 direction."""
+    d = Direction.JETSON_TO_STM32
+    req = (
+        (DEFAULT_SIGNED[d] if key is not None else ()) if require_signed is None else require_signed
+    )
+    return MavlinkReceiver(
+        LINK_MESSAGES[d],
+        STM32_SYSTEM_ID,
+        STM32_COMPONENT_ID,
+        key=key,
+        require_signed=req,
+        initial_timestamp=initial_timestamp,
+        limits=limits,
+    )
+
+
+def jetson_receiver(
+    key: bytes | None = DEFAULT_SIGNING_KEY,
+    require_signed: Iterable[str] | None = None,
+    initial_timestamp: int = DEFAULT_INITIAL_TIMESTAMP,
+    limits: FieldLimits = DEFAULT_LIMITS,
+) -> MavlinkReceiver:
+    """The Jetson's receiver of the STM32 → Jetson direction."""
+    d = Direction.STM32_TO_JETSON
+    req = (
+        (DEFAULT_SIGNED[d] if key is not None else ()) if require_signed is None else require_signed
+    )
+    return MavlinkReceiver(
+        LINK_MESSAGES[d],
+        JETSON_SYSTEM_ID,
+        JETSON_COMPONENT_ID,
+        key=key,
+        require_signed=req,
+        initial_timestamp=initial_timestamp,
+        limits=limits,
+    )
