@@ -216,8 +216,9 @@ def rshift_round(x: int, n: int) -> int:
 def q_mul(a: int, b: int, shift: int) -> int:
     """Return ``sat32(round(a · b / 2^shift))``: 64-bit product, rounded shift, saturated.
 
-    Qa × Qb → Q(a + b - shift). The int64 product (SMULL) is exact (|a·b| ≤ 2^62), the
-    rounding add cannot overflow. Error ≤ 1/2 LSB unless saturated. ``shift`` in 0..63.
+    Qa × Qb → Q(a + b - shift). The int64 product (SMULL) is exact (|a·b| ≤ 2^62); C
+    rounds with ``(p >> s) + ((p >> (s-1)) & 1)``, which cannot overflow. Error ≤ 1/2 LSB
+    unless saturated. ``shift`` in 0..63.
     """
     try:
         p = (a * b + _HALF[shift]) >> shift
@@ -305,8 +306,9 @@ def q_rescale(x: int, from_bits: int, to_bits: int) -> int:
     Fewer fraction bits: :func:`rshift_round` (error ≤ 1/2 new LSB). More fraction bits:
     exact ``x << (to - from)`` saturated to int32 (C: ``__SSAT`` of the int64 shift).
     """
-    _check_frac(from_bits, name="from_bits")
-    _check_frac(to_bits, name="to_bits")
+    if from_bits not in _FRAC_OK or to_bits not in _FRAC_OK:
+        _check_frac(from_bits, name="from_bits")  # raises for the bad one
+        _check_frac(to_bits, name="to_bits")
     if to_bits <= from_bits:
         n = from_bits - to_bits
         return (x + _HALF[n]) >> n
@@ -364,7 +366,8 @@ def isqrt_u64_digitwise(x: int) -> int:
     """Floor square root of a uint64 by the binary digit-by-digit method (32 iterations).
 
     The C reference: ``one`` starts at the highest power of four ≤ x; each step tries to
-    set one result bit. Only uint64 adds, subtracts and shifts; ``res + one`` < 2^64.
+    set one result bit. Only uint64 adds, subtracts and shifts; ``res + one`` stays below
+    2^63 (at most 1.25 · 2^62, at x = 2^64 - 1).
     """
     if type(x) is not int or not 0 <= x <= UINT64_MAX:
         raise _format_error("x", x, "an int in 0..2**64-1 (uint64_t)")
@@ -456,7 +459,7 @@ _SINCOS_DN = 0x1921FB5  # 2π / 512 in Q31 (CMSIS-DSP "Dn")
 
 
 def _neg_wrap32(v: int) -> int:
-    # C negation of an int32: -INT32_MIN wraps to INT32_MIN (CMSIS-DSP relies on it).
+    # C negation of an int32: -INT32_MIN wraps to INT32_MIN (CMSIS's cos branch at -90°).
     return v if v == INT32_MIN else -v
 
 

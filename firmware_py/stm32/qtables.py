@@ -16,8 +16,8 @@ Tables
     (first guess of 1/sqrt(x) in Q3.28 for a mantissa x in [0.25, 1)).
 ``TANH_TABLE_Q31``
     ``TANH_N + 1`` entries, ``round(tanh(i / 2^TANH_STEP_BITS) · 2³¹)`` saturated to int32,
-    for x in [0, TANH_X_MAX]; the last entries are ``INT32_MAX`` (tanh(x) rounds to 1 in
-    q31 for x > 11.4), so saturation beyond the table is seamless.
+    for x in [0, TANH_X_MAX]; entries are ``INT32_MAX`` from x ≈ 10.9 on (tanh · 2³¹ within
+    1.5 of 2³¹), so saturation beyond the table is seamless.
 ``PI_Q``
     ``PI_Q[f] = round(π · 2^f)`` for f = 0..29 (the largest that fits int32).
 ``INV_PI_Q32``
