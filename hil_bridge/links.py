@@ -116,9 +116,32 @@ class UartStats:
 
 @dataclass(slots=True)
 class _Segment:
+    """Accepted bytes of one write; byte i is readable at ``arrival(i)``.
+
+    Without jitter the arrivals are ``first_ns + i·step_ns`` (step 0 in ideal mode);
+    with jitter they are listed in ``arrivals_ns`` (non-decreasing).
+    """
+
     data: bytes
-    arrivals_ns: npt.NDArray[np.int64]  # non-decreasing readable time of each byte
+    first_ns: int
+    step_ns: int
+    arrivals_ns: npt.NDArray[np.int64] | None = None
     pos: int = 0  # bytes already read
+
+    def arrival(self, i: int) -> int:
+        if self.arrivals_ns is not None:
+            return int(self.arrivals_ns[i])
+        return self.first_ns + i * self.step_ns
+
+    def arrived(self, now_ns: int) -> int:
+        """Number of bytes readable at ``now_ns``."""
+        if self.arrivals_ns is not None:
+            return int(np.searchsorted(self.arrivals_ns, now_ns, side="right"))
+        if now_ns < self.first_ns:
+            return 0
+        if self.step_ns == 0:
+            return len(self.data)
+        return min(len(self.data), (now_ns - self.first_ns) // self.step_ns + 1)
 
 
 class EmulatedUartLink:
@@ -206,14 +229,15 @@ class EmulatedUartLink:
         if n == 0:
             return 0
         self._writes += 1
+        b = self.byte_ns
         if self.ideal:
             k = n
-            start = now_ns
-            starts = np.full(n, now_ns, dtype=np.int64)
-            arrivals = starts.copy()
-            end = now_ns
+            start = end = now_ns
+            seg = _Segment(data, now_ns, 0)
+            last_arrival = now_ns
+            self._charge_ticks(now_ns, 0, k)
         else:
-            unsent = _ceil_div(self._line_free_ns - now_ns, self.byte_ns)
+            unsent = _ceil_div(self._line_free_ns - now_ns, b)
             free = self.tx_buffer_bytes - max(unsent, 0)
             k = min(n, max(free, 0))
             start = max(now_ns, self._line_free_ns)
@@ -222,25 +246,28 @@ class EmulatedUartLink:
                 if self._log_chunks:
                     self._chunks.append(UartChunk(now_us, b"", n, start, start))
                 return 0
-            starts = start + self.byte_ns * np.arange(k, dtype=np.int64)
-            ends = starts + self.byte_ns
-            arrivals = ends + self._latency_ns
+            end = start + k * b
+            self._line_free_ns = end
+            first = start + b + self._latency_ns  # end of the first byte + latency
             if self._jitter_ns:
-                arrivals = arrivals + self._rng.integers(
+                arrivals = first + b * np.arange(k, dtype=np.int64)
+                arrivals += self._rng.integers(
                     0, self._jitter_ns, size=k, endpoint=True, dtype=np.int64
                 )
+                # Never before an earlier byte: jitter does not reorder.
                 arrivals = np.maximum.accumulate(np.maximum(arrivals, self._last_arrival_ns))
-            end = int(ends[-1])
-            self._line_free_ns = end
-        accepted = data[:k]
+                seg = _Segment(data[:k], first, b, arrivals)
+                last_arrival = int(arrivals[-1])
+            else:
+                seg = _Segment(data[:k], first, b)
+                last_arrival = first + (k - 1) * b
+            self._charge_ticks(start, b, k)
+        accepted = seg.data
         self._accepted += k
         self._dropped += n - k
-        self._busy_ns += k * self.byte_ns
-        self._last_arrival_ns = int(arrivals[-1])
-        self._segments.append(_Segment(accepted, arrivals))
-        ticks, counts = np.unique(starts // self._tick_ns, return_counts=True)
-        for tick, count in zip(ticks.tolist(), counts.tolist(), strict=True):
-            self._tick_bytes[tick] = self._tick_bytes.get(tick, 0) + count
+        self._busy_ns += k * b
+        self._last_arrival_ns = last_arrival
+        self._segments.append(seg)
         if self._log_chunks:
             self._chunks.append(UartChunk(now_us, accepted, n - k, start, end))
         return k
@@ -255,7 +282,7 @@ class EmulatedUartLink:
         segments = self._segments
         while segments and room > 0:
             seg = segments[0]
-            arrived = int(np.searchsorted(seg.arrivals_ns, now_ns, side="right"))
+            arrived = seg.arrived(now_ns)
             take = min(arrived - seg.pos, room)
             if take > 0:
                 out.append(seg.data[seg.pos : seg.pos + take])
@@ -274,7 +301,21 @@ class EmulatedUartLink:
         if not self._segments:
             return None
         seg = self._segments[0]
-        return int(seg.arrivals_ns[seg.pos])
+        return seg.arrival(seg.pos)
+
+    def _charge_ticks(self, start_ns: int, step_ns: int, k: int) -> None:
+        # Byte i starts at start_ns + i·step_ns; count the starts falling in each tick.
+        T = self._tick_ns
+        if step_ns == 0:
+            tick = start_ns // T
+            self._tick_bytes[tick] = self._tick_bytes.get(tick, 0) + k
+            return
+        last_tick = (start_ns + (k - 1) * step_ns) // T
+        for tick in range(start_ns // T, last_tick + 1):
+            lo = max(0, _ceil_div(tick * T - start_ns, step_ns))
+            hi = min(k, _ceil_div((tick + 1) * T - start_ns, step_ns))
+            if hi > lo:
+                self._tick_bytes[tick] = self._tick_bytes.get(tick, 0) + hi - lo
 
     # -- statistics ---------------------------------------------------------------------
     def stats(self) -> UartStats:

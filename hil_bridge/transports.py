@@ -516,7 +516,7 @@ class _HubPending:
 class _ChannelBus:
     pending: list[_HubPending] = field(default_factory=list)
     on_bus: _HubPending | None = None
-    busy_until: float = 0.0  # [s] monotonic end of the frame on the bus
+    busy_until_ns: int = 0  # [ns] monotonic end of the frame on the bus
 
 
 class SocketcandHub:
@@ -531,7 +531,8 @@ class SocketcandHub:
     Bus behaviour: the frames read in one pass are relayed lowest identifier first;
     with ``bitrate`` set, frames are also paced in real time (one frame on the bus at a
     time, each for its worst-case length, lowest pending identifier next). The stamp is
-    ``clock.micros()`` if a clock is given, else µs since the hub started (monotonic).
+    ``clock.micros()`` at relay if a clock is given, else µs since the hub started
+    (monotonic): the frame's end of frame when paced, the relay time when not.
 
     python-can's client compares its handshake replies byte for byte, so a frame must
     not follow ``< ok >`` into the same read: frames for a client that just entered
@@ -691,7 +692,7 @@ class SocketcandHub:
         deadlines = [c.raw_since + self._grace for c in self._clients.values() if c.held]
         for bus in self._buses.values():
             if bus.on_bus is not None:
-                deadlines.append(bus.busy_until)
+                deadlines.append(bus.busy_until_ns * 1e-9)
             elif bus.pending:
                 deadlines.append(now)
         if not deadlines:
@@ -789,7 +790,7 @@ class SocketcandHub:
         self._seq += 1
 
     def _run_buses(self) -> None:
-        now = time.monotonic()
+        now_ns = time.monotonic_ns()
         for channel, bus in self._buses.items():
             if self.bitrate is None:
                 bus.pending.sort(key=lambda p: (p.arbitration_id, p.seq))
@@ -799,21 +800,26 @@ class SocketcandHub:
                 continue
             while True:
                 if bus.on_bus is not None:
-                    if now < bus.busy_until:
+                    if now_ns < bus.busy_until_ns:
                         break
-                    self._relay(channel, bus.on_bus)
+                    # Stamped with its end of frame, not with when this thread woke up.
+                    self._relay(channel, bus.on_bus, bus.busy_until_ns)
                     bus.on_bus = None
                 if not bus.pending:
                     break
                 win = min(bus.pending, key=lambda p: (p.arbitration_id, p.seq))
                 bus.pending.remove(win)
-                start = max(now, bus.busy_until)
-                frame_ns = can_frame_time_ns(len(win.data), self.bitrate, win.extended)
+                start_ns = max(now_ns, bus.busy_until_ns)
                 bus.on_bus = win
-                bus.busy_until = start + frame_ns * 1e-9
+                bus.busy_until_ns = start_ns + can_frame_time_ns(
+                    len(win.data), self.bitrate, win.extended
+                )
 
-    def _relay(self, channel: str, p: _HubPending) -> None:
-        t_us = self._now_us()
+    def _relay(self, channel: str, p: _HubPending, end_ns: int | None = None) -> None:
+        if end_ns is not None and self._clock is None:
+            t_us = (end_ns - self._t0_ns) // 1000
+        else:
+            t_us = self._now_us()
         id_text = f"{p.arbitration_id:08X}" if p.extended else f"{p.arbitration_id:03X}"
         stamp = f"{t_us // 1_000_000}.{t_us % 1_000_000:06d}"  # SECS.USECS
         # Data as one hex run, and an empty field for DLC 0: python-can splits on spaces.

@@ -109,7 +109,7 @@ def _arrivals(clock: VirtualClock, link: EmulatedUartLink, n: int) -> tuple[list
 
 def test_jitter_is_seeded_bounded_and_never_reorders() -> None:
     n, jitter_us, latency_us = 200, 300, 20
-    runs = {}
+    runs: dict[int, list[list[int]]] = {}
     for seed in (7, 7, 8):
         clock, link = make(jitter_us=jitter_us, latency_us=latency_us, seed=seed)
         data = bytes(i % 256 for i in range(n))

@@ -18,6 +18,7 @@ class ReferenceUart:
         self.cap = cap
         self.latency_ns = latency_us * 1000
         self.ends: list[int] = []
+        self.starts: list[int] = []
         self.queue: list[tuple[int, int]] = []  # (arrival_ns, byte)
         self.dropped = 0
 
@@ -27,6 +28,7 @@ class ReferenceUart:
         k = max(0, min(len(data), self.cap - unsent))
         for b in data[:k]:
             start = max(now, self.ends[-1] if self.ends else 0)
+            self.starts.append(start)
             self.ends.append(start + self.byte_ns)
             self.queue.append((self.ends[-1] + self.latency_ns, b))
         self.dropped += len(data) - k
@@ -57,12 +59,15 @@ ops = st.lists(
     baud=st.sampled_from([9_600, 57_600, 115_200, 921_600]),
     cap=st.integers(1, 300),
     latency_us=st.integers(0, 2_000),
+    tick_us=st.sampled_from([1_000, 3_333, 20_000]),
 )
 def test_link_matches_reference(
-    ops: list[tuple[int, bool, int]], baud: int, cap: int, latency_us: int
+    ops: list[tuple[int, bool, int]], baud: int, cap: int, latency_us: int, tick_us: int
 ) -> None:
     clock = VirtualClock()
-    link = EmulatedUartLink(baud, tx_buffer_bytes=cap, latency_us=latency_us, clock=clock)
+    link = EmulatedUartLink(
+        baud, tx_buffer_bytes=cap, latency_us=latency_us, clock=clock, tick_us=tick_us
+    )
     ref = ReferenceUart(baud, cap, latency_us)
     t = 0
     counter = 0
@@ -76,3 +81,7 @@ def test_link_matches_reference(
         else:
             assert link.rx.read(n) == ref.read(t, n)
     assert link.stats().bytes_dropped == ref.dropped
+    ticks: dict[int, int] = {}
+    for start in ref.starts:
+        ticks[start // (tick_us * 1000)] = ticks.get(start // (tick_us * 1000), 0) + 1
+    assert link.tick_bytes() == ticks

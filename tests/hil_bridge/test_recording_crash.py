@@ -19,6 +19,8 @@ from hil_bridge.recording import Recorder, read_messages, recover, summarize
 
 SCHEMA = {"title": "seq", "type": "object", "properties": {"i": {"type": "integer"}}}
 
+REPO_ROOT = Path(__file__).resolve().parents[2]  # children import the packages from here
+
 
 def message(i: int) -> dict[str, object]:
     return {"i": i, "x": i * 0.25, "pad": "abcdefghij" * (i % 7)}
@@ -109,7 +111,10 @@ except KeyboardInterrupt:
 
 def start_writer(path: Path, min_bytes: int) -> subprocess.Popen[str]:
     child = subprocess.Popen(
-        [sys.executable, "-c", WRITER, str(path)], stdout=subprocess.PIPE, text=True
+        [sys.executable, "-c", WRITER, str(path)],
+        stdout=subprocess.PIPE,
+        text=True,
+        cwd=REPO_ROOT,
     )
     deadline = time.monotonic() + 20
     while not (path.exists() and path.stat().st_size >= min_bytes):

@@ -6,21 +6,25 @@ import subprocess
 import sys
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from firmware_py.stm32.hal import SerialPort
 from hil_bridge.errors import LinkConfigError, PeerClosedError
 from hil_bridge.transports import PtySerialPair, PySerialPort
 
 ALL_BYTES = bytes(range(256))
 
+REPO_ROOT = Path(__file__).resolve().parents[2]  # children import the packages from here
 
-def read_exactly(port: PySerialPort | object, n: int, timeout_s: float = 5.0) -> bytes:
+
+def read_exactly(port: SerialPort, n: int, timeout_s: float = 5.0) -> bytes:
     out = bytearray()
     deadline = time.monotonic() + timeout_s
     while len(out) < n and time.monotonic() < deadline:
-        chunk = port.read(n - len(out))  # type: ignore[attr-defined]
+        chunk = port.read(n - len(out))
         if chunk:
             out += chunk
         else:
@@ -100,7 +104,10 @@ time.sleep(0.2)
 def test_cross_process_through_the_slave_path() -> None:
     with PtySerialPair(open_slave=False) as pair:
         child = subprocess.Popen(
-            [sys.executable, "-c", CHILD, pair.slave_path], stdout=subprocess.PIPE, text=True
+            [sys.executable, "-c", CHILD, pair.slave_path],
+            stdout=subprocess.PIPE,
+            text=True,
+            cwd=REPO_ROOT,
         )
         try:
             assert child.stdout is not None

@@ -68,4 +68,4 @@ def test_pty_and_device_backends() -> None:
     assert isinstance(dev, PySerialPort)
     dev.write(b"abc")
     assert dev.read() == b"abc"
-    dev.close()  # type: ignore[attr-defined]
+    dev.close()

@@ -8,6 +8,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Iterator
+from pathlib import Path
 
 import can
 import pytest
@@ -16,6 +17,8 @@ from hil_bridge.errors import FrameError, LinkError
 from hil_bridge.transports import PythonCanPort, SocketcandHub, open_can
 from protocols.frames import CanFrame
 from protocols.timing import can_frame_bits, can_frame_time_ns
+
+REPO_ROOT = Path(__file__).resolve().parents[2]  # children import the packages from here
 
 
 @pytest.fixture
@@ -45,9 +48,8 @@ def recv_n(port: PythonCanPort, n: int, timeout_s: float = 5.0) -> list[CanFrame
 
 
 def test_two_python_can_clients_exchange_frames(hub: SocketcandHub) -> None:
-    kw = {"interface": "socketcand", "host": hub.host, "port": hub.port, "channel": "can0"}
-    a = can.Bus(**kw)
-    b = can.Bus(**kw)
+    a = can.Bus(interface="socketcand", host=hub.host, port=hub.port, channel="can0")
+    b = can.Bus(interface="socketcand", host=hub.host, port=hub.port, channel="can0")
     try:
         wait_raw(hub, 2)
         a.send(can.Message(arbitration_id=0x123, data=b"\x01\x02\x03", is_extended_id=False))
@@ -84,12 +86,17 @@ def test_python_can_port_round_trip_and_skips(hub: SocketcandHub) -> None:
     try:
         wait_raw(hub, 3)
         raw.send(can.Message(arbitration_id=0x1ABCDE, data=b"\x09", is_extended_id=True))
+        deadline = time.monotonic() + 5.0
+        while b.rx_skipped == 0:  # not a classic 2.0A frame: skipped, never returned
+            assert b.recv() is None
+            assert time.monotonic() < deadline, "extended frame never arrived"
+            time.sleep(0.001)
         for i in range(50):
             assert a.send(0x200, bytes([i]))  # one identifier: order must be kept
         frames = recv_n(b, 50)
         assert [f.data[0] for f in frames] == list(range(50))
         assert a.tx_frames == 50 and b.rx_frames == 50
-        assert b.rx_skipped == 1  # the extended frame is not classic 2.0A
+        assert b.rx_skipped == 1
         assert all(f.timestamp_us >= 0 for f in frames)
         assert frames == sorted(frames, key=lambda f: f.timestamp_us)
         with pytest.raises(FrameError):
@@ -132,8 +139,8 @@ def test_paced_hub_charges_frame_time() -> None:
     assert len(frames) == 20
     frame_us = can_frame_time_ns(8, bitrate) / 1000  # 1080 µs
     gaps = [b.timestamp_us - a.timestamp_us for a, b in itertools.pairwise(frames)]
-    assert min(gaps) >= 0.9 * frame_us
-    assert frames[-1].timestamp_us - frames[0].timestamp_us >= 19 * 0.9 * frame_us
+    assert min(gaps) >= frame_us - 1  # stamped at end of frame; frames never overlap
+    assert frames[-1].timestamp_us - frames[0].timestamp_us >= 19 * frame_us - 1
 
 
 def test_unknown_channel_is_refused(hub: SocketcandHub) -> None:
@@ -166,7 +173,10 @@ def test_round_trip_across_a_subprocess(hub: SocketcandHub) -> None:
     port = open_can("socketcand", port=hub.port)
     assert isinstance(port, PythonCanPort)
     child = subprocess.Popen(
-        [sys.executable, "-c", CHILD, str(hub.port)], stdout=subprocess.PIPE, text=True
+        [sys.executable, "-c", CHILD, str(hub.port)],
+        stdout=subprocess.PIPE,
+        text=True,
+        cwd=REPO_ROOT,
     )
     try:
         assert child.stdout is not None
