@@ -470,10 +470,13 @@ def recover(
     stopped_at = ""
     schema_ids: dict[int, int] = {}
     channel_ids: dict[int, int] = {}
-    sink = _UnbufferedSink(path_out)
-    writer = Writer(sink, chunk_size=chunk_size)  # type: ignore[arg-type]
-    started = False
     with _open_for_reading(path_in) as f:
+        try:
+            sink = _UnbufferedSink(path_out)
+        except OSError as exc:
+            raise RecordingError(f"cannot create {os.fspath(path_out)!r}: {exc}") from exc
+        writer = Writer(sink, chunk_size=chunk_size)  # type: ignore[arg-type]
+        started = False
         try:
             for record in StreamReader(f, validate_crcs=True).records:
                 if isinstance(record, Header):

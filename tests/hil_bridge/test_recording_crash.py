@@ -63,6 +63,9 @@ def test_recover_a_finished_file_is_a_copy(tmp_path: Path) -> None:
     assert list(read_messages(dst)) == list(read_messages(src))
     with pytest.raises(RecordingError, match="different"):
         recover(src, src)
+    with pytest.raises(RecordingError, match="cannot open"):
+        recover(tmp_path / "missing.mcap", tmp_path / "c.mcap")
+    assert not (tmp_path / "c.mcap").exists()
 
 
 @pytest.mark.parametrize("fraction", [0.0, 0.01, 0.3, 0.55, 0.8, 0.97])
