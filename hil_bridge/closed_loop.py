@@ -18,6 +18,7 @@ import numpy as np
 from firmware_py.jetson.planner import Planner
 from firmware_py.reference.params import ControllerKind, ControllerParams
 from firmware_py.signals import CONTROL_PERIOD_S, CONTROL_PERIOD_US, Measurement
+from firmware_py.stm32.binding import FixedControlLaw
 from firmware_py.tick import FloatFirmware, TickFirmware
 from hil_bridge import metrics
 from hil_bridge.errors import ScenarioError
@@ -120,6 +121,21 @@ def _float_firmware(scn: Scenario) -> TickFirmware:
 
 
 FIRMWARES: dict[str, Callable[[Scenario], TickFirmware]] = {"float": _float_firmware}
+
+
+def _fixed_firmware(scn: Scenario) -> TickFirmware:
+    # The fixed-point STM32 control law; allocation and PWM (actuators = "full") come later.
+    if scn["actuators"] != "ideal":
+        raise ScenarioError(
+            "actuators",
+            scn["actuators"],
+            "'ideal' with firmware = 'fixed' for now (thrust allocation and PWM are not "
+            "wired to the fixed-point law yet)",
+        )
+    return FixedControlLaw(make_controller_params(scn))
+
+
+FIRMWARES["fixed"] = _fixed_firmware
 
 
 @dataclass
