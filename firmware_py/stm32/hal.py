@@ -62,3 +62,15 @@ class PwmOutput(ABC):
     @abstractmethod
     def push(self) -> None:
         """Commit every staged channel at once."""
+
+
+class Hal:
+    """The four boundaries of the STM32, handed to the firmware app as one bundle."""
+
+    __slots__ = ("can", "clock", "pwm", "uart")
+
+    def __init__(self, clock: Clock, uart: SerialPort, can: CanPort, pwm: PwmOutput) -> None:
+        self.clock = clock
+        self.uart = uart
+        self.can = can
+        self.pwm = pwm
