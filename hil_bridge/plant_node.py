@@ -50,13 +50,13 @@ class PlantNode:
     def __init__(
         self,
         plant: Plant,
+        *,
         imu: Imu,
         depth: DepthSensor,
         fix: PositionFix,
         act_port: CanPort,
         imu_port: CanPort,
         depth_port: CanPort,
-        *,
         ideal_actuators: bool,
         on_fix: Callable[[int, float, float, float], None],
     ) -> None:
