@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from firmware_py.jetson.planner import Planner
+from firmware_py.reference.backstepping import Pose, body_errors
 from firmware_py.reference.params import ControllerKind, ControllerParams
 from firmware_py.signals import CONTROL_PERIOD_S, CONTROL_PERIOD_US, Measurement
 from firmware_py.stm32.binding import FixedControlLaw
@@ -222,8 +223,9 @@ def run(scn: Scenario, progress: ProgressFn | None = None) -> RunResult:
         row[c_t] = t_us * 1e-6
         row[c_truth : c_truth + 7] = (s.x, s.y, s.z, s.theta, s.u, s.r, s.w)
         row[c_ref : c_ref + 7] = (ref.x, ref.y, ref.z, ref.theta, ref.u, ref.r, ref.w)
+        e = body_errors(Pose(ref.x, ref.y, ref.z, ref.theta), Pose(s.x, s.y, s.z, s.theta))
         row[c_ctl : c_ctl + 21] = (
-            o.x_e, o.y_e, o.z_e, o.theta_e, o.u_d, o.r_d, o.w_d, o.u_d_dot, o.r_d_dot,
+            e.x_e, e.y_e, e.z_e, e.theta_e, o.u_d, o.r_d, o.w_d, o.u_d_dot, o.r_d_dot,
             o.w_d_dot, o.td_u_v1, o.td_r_v1, o.z1u, o.z2u, o.z3u, o.z1r, o.z2r, o.z3r,
             o.z1w, o.z2w, o.z3w,
         )  # fmt: skip

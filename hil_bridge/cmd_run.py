@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from hil_bridge import closed_loop, outputs, scenario
+from hil_bridge import closed_loop, fil, outputs, realtime, scenario
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -55,8 +55,20 @@ def run(args: argparse.Namespace) -> int:
     outputs.prepare_dir(out)
     planner_ticks = closed_loop.make_planner(scn).tick_count
     progress = Progress(str(scn["name"]), enabled=not args.quiet and planner_ticks > 1000)
-    result = closed_loop.run(scn, progress)
-    written = outputs.write_run(result, out)
+    mode = scn["mode"]
+    fatal: list[str] = []
+    if mode == "inprocess":
+        result = closed_loop.run(scn, progress)
+        written = outputs.write_run(result, out)
+    elif mode == "lockstep":
+        fr = fil.run(scn, progress, out)
+        result, fatal = fr.run, fr.fatal_violations
+        written = outputs.write_run(result, out)
+        written += [p for p in (fr.outputs.mcap, fr.outputs.tlog, fr.outputs.candump) if p]
+    else:
+        rr = realtime.run(scn, progress, out)
+        result, fatal = rr.run, rr.fatal_violations
+        written = outputs.write_run(result, out) + rr.files
     print(outputs.format_table(result.summary))
     rtf = result.summary["duration_s"] / result.wall_s if result.wall_s > 0 else float("inf")
     print(
@@ -65,4 +77,10 @@ def run(args: argparse.Namespace) -> int:
     )
     for path in written:
         print(f"  {path.name}")
+    if "timing" in result.summary:
+        print(outputs.format_timing(result.summary))
+    if fatal:
+        for line in fatal:
+            print(f"fatal timing violation: {line}", file=sys.stderr)
+        return 3
     return 0

@@ -97,3 +97,42 @@ def format_table(summary: dict[str, Any]) -> str:
             f"{100 * t['saturated_fraction']:>10.1f}%"
         )
     return "\n".join(lines)
+
+
+def format_timing(summary: dict[str, Any]) -> str:
+    """The timing-check lines ``tasr-fil run`` prints after a firmware-in-the-loop run."""
+    t = summary["timing"]
+    v = t["violations"]
+    lines = [
+        "",
+        "timing checks at 0.02 s (violations: " + ", ".join(f"{k} {n}" for k, n in v.items()) + ")",
+    ]
+    for name, f in t["freshness"].items():
+        lines.append(
+            f"  {name:<10} age p50 {f['age_p50_us']} µs, max {f['age_max_us']} µs "
+            f"(stale > {f['stale_limit_us']} µs: {f['stale_ticks']} ticks)"
+        )
+    for direction, u in t["uart"].items():
+        fit = (
+            "fits"
+            if u.get("schedule_fits", True)
+            else "DOES NOT FIT: " + ", ".join(u.get("does_not_fit", []))
+        )
+        lines.append(
+            f"  UART {direction:<16} max {u['max_bytes_per_tick']} B/tick of "
+            f"{u['budget_bytes_per_tick']} B; schedule {fit}; over-budget ticks "
+            f"{u['over_budget_ticks']}, dropped {u['dropped_bytes']} B"
+        )
+    c = t["can"]
+    fit = (
+        "fits"
+        if c.get("schedule_fits", True)
+        else "DOES NOT FIT: " + ", ".join(c.get("does_not_fit", []))
+    )
+    lines.append(
+        f"  CAN bus load max {100 * c['max_load']:.1f}% mean {100 * c['mean_load']:.1f}%; "
+        f"schedule {fit}; over-budget ticks {c['over_budget_ticks']}"
+    )
+    d = t["deadline"]
+    lines.append(f"  PWM deadline misses {d['pwm_deadline_misses']} of {d['ticks_checked']} ticks")
+    return "\n".join(lines)

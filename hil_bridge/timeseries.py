@@ -11,7 +11,7 @@ u r w               plant truth body velocities [m/s, rad/s, m/s]
 x_r y_r z_r         reference position [m]
 theta_ref           reference heading [rad]
 u_ref r_ref w_ref   reference velocities [m/s, rad/s, m/s]
-x_e y_e z_e         body-frame errors of SPEC §3 [m] (Eq. 15)
+x_e y_e z_e         body-frame errors of SPEC §3 [m] (Eq. 15), plant truth vs reference
 theta_e             heading error wrapped to (−π, π] [rad]
 u_d r_d w_d         outer-loop outputs, Eq. 24 [m/s, rad/s, m/s]
 u_d_dot r_d_dot     derivative estimates the inner loop used (TD v2 or difference)

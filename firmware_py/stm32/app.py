@@ -89,6 +89,8 @@ class State(enum.IntEnum):
 
 
 INPUTS = ("reference", "fix", "yaw", "depth")
+# STM32_HB.State of the DBC: 0 boot, 1 operational, 2 safe (outputs neutral), 3 fault
+NODE_STATE = {State.BOOT: 0, State.ARMED: 1, State.TRACKING: 1, State.FAILSAFE: 2}
 
 
 @dataclass(frozen=True, slots=True)
@@ -350,7 +352,7 @@ class FirmwareApp:
             self._can_send(
                 "STM32_HB",
                 {
-                    "State": int(self.state),
+                    "State": NODE_STATE[self.state],
                     "FaultFlags": self._fault_flags(),
                     "RxErrors": min(0xFFFF, self.can_rx.totals().dropped),
                 },

@@ -1,0 +1,679 @@
+"""The firmware-in-the-loop run in lockstep: planner → UART/MAVLink → STM32 → CAN → plant.
+
+One integer-µs scheduler owns time. Every 20 ms tick, in this order:
+
+1. t_k, priority 0 — the plant's nodes: the actuator node applies the PWM (or τ) frames
+   that have arrived, the plant is integrated to t_k, the IMU and depth nodes sample it and
+   send their CAN frames, the global locating system hands its fix to the Jetson;
+2. t_k, priority 1 — the Jetson: reference for t_k + 20 ms, position fix, heartbeat,
+   commands, over the UART;
+3. t_k + ``link.stm32_phase_us``, priority 2 — the STM32 firmware tick (:mod:`firmware_py.
+   stm32.app`), which writes its PWM frames to the CAN bus and its telemetry to the UART.
+
+Links deliver bytes and frames when serialization and latency allow (:mod:`hil_bridge.
+links`). With ``link.ideal`` and a zero phase, everything arrives at once and the run
+reproduces the in-process closed loop. The same scenario and seed give a bit-identical
+recording.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from firmware_py.jetson.node import JetsonNode
+from firmware_py.reference.backstepping import Pose, body_errors
+from firmware_py.signals import CONTROL_PERIOD_S, CONTROL_PERIOD_US
+from firmware_py.stm32.app import AppConfig, FirmwareApp, State, TickReport
+from firmware_py.stm32.hal import Hal
+from firmware_py.tick import TickFirmware
+from hil_bridge import closed_loop, metrics
+from hil_bridge.closed_loop import RunResult
+from hil_bridge.errors import ScenarioError
+from hil_bridge.hal_tap import IO_SCHEMA, CapturePwm, TapCan, TapSerial, TickIo
+from hil_bridge.links import CanFault, EmulatedCanBus, FaultKind, UartPair
+from hil_bridge.plant_node import PlantNode
+from hil_bridge.recording import (
+    CAN_FRAME_SCHEMA,
+    UART_CHUNK_SCHEMA,
+    CandumpWriter,
+    Recorder,
+    TlogWriter,
+    can_frame_message,
+    uart_chunk_message,
+)
+from hil_bridge.scenario import Scenario
+from hil_bridge.scheduler import Scheduler
+from hil_bridge.timeseries import TimeSeries
+from protocols import budget
+from protocols.mavlink_codec import DEFAULT_SIGNING_KEY, SigningConfig
+from protocols.timing import can_budget_bits, uart_budget_bytes
+from sim_plant.dynamics import accelerations
+from sim_plant.plant import Plant
+
+ProgressFn = Callable[[int, int], None]
+TIMING_CHECKS = ("freshness", "budget", "deadline")
+SENSOR_NODES = ("act", "imu", "depth")
+
+
+def signing_config(scn: Scenario) -> SigningConfig | None:
+    """The link's signing configuration (None when signing is off)."""
+    if not scn["link.signing"]:
+        return None
+    text = scn["link.signing_key"]
+    if not text:
+        return SigningConfig(key=DEFAULT_SIGNING_KEY)
+    try:
+        key = bytes.fromhex(text)
+    except ValueError:
+        key = b""
+    if len(key) != 32:
+        raise ScenarioError("link.signing_key", text, "64 hex digits (a 32-byte key) or ''")
+    return SigningConfig(key=key)
+
+
+def check_fatal(scn: Scenario) -> tuple[str, ...]:
+    """The timing checks the scenario makes fatal (validated)."""
+    fatal = scn["timing.fatal"]
+    for name in fatal:
+        if name not in TIMING_CHECKS:
+            raise ScenarioError("timing.fatal", fatal, f"a list of {', '.join(TIMING_CHECKS)}")
+    return tuple(fatal)
+
+
+def control_factory(scn: Scenario) -> Callable[[], TickFirmware]:
+    """A fresh control law each time the firmware enters TRACKING."""
+    return lambda: closed_loop.make_firmware(scn)
+
+
+# --- recording ----------------------------------------------------------------------------
+
+_NUM = {"type": "number"}
+TICK_SCHEMA = {
+    "title": "tasr.Tick",
+    "type": "object",
+    "description": "One control tick: plant truth, reference, firmware internals, τ, PWM",
+    "properties": {
+        "t_s": _NUM,
+        "state": {"type": "string"},
+        "truth": {
+            "type": "object",
+            "description": "x y z [m], theta [rad], u [m/s], r [rad/s], w [m/s]",
+        },
+        "reference": {"type": "object"},
+        "errors": {"type": "object", "description": "x_e y_e z_e [m], theta_e [rad] (truth)"},
+        "firmware": {"type": "object", "description": "u_d r_d w_d, TD, LESO z1..z3, τ"},
+        "ages_us": {"type": "object"},
+        "pwm_us": {"type": "array", "items": {"type": "integer"}},
+        "tau_acting": {"type": "array", "items": _NUM},
+    },
+}
+TIMING_SCHEMA = {
+    "title": "tasr.TickTiming",
+    "type": "object",
+    "description": "Per-tick link use against the 0.02 s budgets",
+    "properties": {
+        "tick": {"type": "integer"},
+        "uart_jetson_to_stm32_bytes": {"type": "integer"},
+        "uart_stm32_to_jetson_bytes": {"type": "integer"},
+        "uart_budget_bytes": {"type": "integer"},
+        "can_bits": {"type": "integer"},
+        "can_budget_bits": {"type": "integer"},
+        "pwm_arrival_after_tick_us": {"type": ["integer", "null"]},
+    },
+}
+DECODED_SCHEMA = {
+    "title": "tasr.DecodedFrame",
+    "type": "object",
+    "description": "A frame that passed every check, decoded (MAVLink record or CAN raw signals)",
+    "properties": {
+        "link": {"type": "string"},
+        "name": {"type": "string"},
+        "fields": {"type": "object"},
+    },
+}
+
+
+def _record_fields(rec: Any) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for name in getattr(rec, "__dataclass_fields__", {}):
+        v = getattr(rec, name)
+        out[name] = list(v) if isinstance(v, tuple) else v
+    return out
+
+
+@dataclass(frozen=True, slots=True)
+class TickSample:
+    """One tick's plant truth (at the sensor instant) and the firmware's report."""
+
+    k: int
+    t_us: int  # [µs] sensor instant t_k
+    state: Any  # PlantState
+    tau_act: tuple[float, float, float]  # τ acting on the plant at t_k
+    report: TickReport
+
+
+@dataclass
+class FilOutputs:
+    """Files of one FIL run."""
+
+    mcap: Path | None = None
+    tlog: Path | None = None
+    candump: Path | None = None
+
+
+@dataclass
+class Fil:
+    """Everything a lockstep run is made of."""
+
+    scn: Scenario
+    sched: Scheduler
+    uart: UartPair
+    bus: EmulatedCanBus
+    jetson: JetsonNode
+    app: FirmwareApp
+    plant_node: PlantNode
+    io: TickIo
+    pwm: CapturePwm
+    planner: Any
+    reports: list[TickReport] = field(default_factory=list)
+    compute_us: list[float] = field(default_factory=list)
+
+
+def build(scn: Scenario) -> Fil:
+    """Wire planner, Jetson, links, firmware and plant for one lockstep run."""
+    check_fatal(scn)
+    sched = Scheduler()
+    clock = sched.clock
+    seed = scn["seed"]
+    ideal = scn["link.ideal"]
+    uart = UartPair(
+        scn["link.uart.baud"],
+        latency_us=scn["link.uart.latency_us"],
+        tx_buffer_bytes=scn["link.uart.tx_buffer_bytes"],
+        jitter_us=scn["link.uart.jitter_us"],
+        seed=seed * 8 + 6,
+        ideal=ideal,
+        clock=clock,
+    )
+    bus = EmulatedCanBus(
+        scn["link.can.bitrate"],
+        latency_us=scn["link.can.latency_us"],
+        ideal=ideal,
+        clock=clock,
+        seed=seed * 8 + 7,
+    )
+    fifo = scn["link.can.rx_fifo_frames"]
+    # a software transmit queue in front of the 3 bxCAN mailboxes: one tick's frames fit
+    stm32_can = bus.attach("stm32", rx_fifo_frames=fifo, tx_mailboxes=16)
+    act = bus.attach("act", rx_fifo_frames=fifo, tx_mailboxes=16)
+    imu_port = bus.attach("imu", rx_fifo_frames=fifo, tx_mailboxes=16)
+    depth_port = bus.attach("depth", rx_fifo_frames=fifo, tx_mailboxes=16)
+    for n, entry in enumerate(scn["link.can.extra_traffic"]):
+        try:
+            fid, dlc, period = (int(v) for v in entry)
+        except (TypeError, ValueError) as exc:
+            raise ScenarioError(
+                "link.can.extra_traffic", entry, "[[id, dlc, period_us], ...] of integers"
+            ) from exc
+        bus.add_traffic(f"extra{n}", fid, dlc, period)
+    _faults(scn, bus)
+
+    signing = signing_config(scn)
+    planner = closed_loop.make_planner(scn)
+    jetson = JetsonNode(planner, clock, uart.a, signing)
+    io = TickIo()
+    pwm = CapturePwm(io)
+    hal = Hal(clock, TapSerial(uart.b, io), TapCan(stm32_can, io), pwm)
+    ideal_act = scn["actuators"] == "ideal"
+    app = FirmwareApp(
+        hal,
+        control_factory(scn),
+        AppConfig(
+            telemetry_profile=scn["link.telemetry"],
+            signing=signing,
+            send_tau_frame=ideal_act,
+        ),
+    )
+    x0, y0, z0, th0 = closed_loop.initial_pose(scn, planner)
+    plant = Plant(
+        closed_loop.make_plant_params(scn),
+        (x0, y0, z0, th0),
+        closed_loop.make_disturbance(scn),
+        substep_us=scn["plant.substep_us"],
+    )
+    sensors = closed_loop.make_sensors(scn)
+    node = PlantNode(
+        plant,
+        imu=sensors.imu,
+        depth=sensors.depth,
+        fix=sensors.position,
+        act_port=act,
+        imu_port=imu_port,
+        depth_port=depth_port,
+        ideal_actuators=ideal_act,
+        on_fix=jetson.set_fix,
+    )
+    return Fil(scn, sched, uart, bus, jetson, app, node, io, pwm, planner)
+
+
+def _faults(scn: Scenario, bus: EmulatedCanBus) -> None:
+    ids = frozenset({0x110, 0x120, 0x200, 0x201, 0x202, 0x203, 0x204, 0x205})
+    drop = scn["faults.can_drop_probability"]
+    if drop > 0.0:
+        bus.inject(CanFault(FaultKind.DROP, probability=drop, arbitration_ids=ids))
+    corrupt = scn["faults.can_corrupt_probability"]
+    if corrupt > 0.0:
+        bus.inject(
+            CanFault(
+                FaultKind.CORRUPT,
+                probability=corrupt,
+                arbitration_ids=ids,
+                byte_index=3,
+                xor_mask=0x10,
+            )
+        )
+
+
+@dataclass
+class FilResult:
+    """A lockstep run: the common run result plus the FIL-only sections."""
+
+    run: RunResult
+    fil: Fil
+    outputs: FilOutputs
+    fatal_violations: list[str]
+
+
+def run(
+    scn: Scenario, progress: ProgressFn | None = None, out_dir: Path | None = None
+) -> FilResult:
+    """Run one lockstep FIL scenario; write the recording into ``out_dir`` if given."""
+    fil = build(scn)
+    n_ticks = fil.planner.tick_count
+    ts = TimeSeries(n_ticks)
+    outputs = FilOutputs()
+    rec: Recorder | None = None
+    tlog: TlogWriter | None = None
+    candump: CandumpWriter | None = None
+    if out_dir is not None and scn["output.mcap"]:
+        mcap_path = out_dir / "run.mcap"
+        tlog_path = out_dir / "run.tlog"
+        log_path = out_dir / "run.log"
+        outputs = FilOutputs(mcap_path, tlog_path, log_path)
+        rec = Recorder(
+            mcap_path,
+            metadata={
+                "scenario": {
+                    "json": json.dumps(scn.to_dict(), sort_keys=True),
+                    "source": scn.source,
+                }
+            },
+        )
+        tlog = TlogWriter(tlog_path)
+        candump = CandumpWriter(log_path, scn["link.can.channel"])
+        for topic, schema in (
+            ("/tick", TICK_SCHEMA),
+            ("/timing", TIMING_SCHEMA),
+            ("/stm32/io", IO_SCHEMA),
+            ("/uart/jetson_to_stm32", UART_CHUNK_SCHEMA),
+            ("/uart/stm32_to_jetson", UART_CHUNK_SCHEMA),
+            ("/can/frames", CAN_FRAME_SCHEMA),
+            ("/mavlink/decoded", DECODED_SCHEMA),
+            ("/can/decoded", DECODED_SCHEMA),
+        ):
+            rec.channel(topic, schema)
+    stop_after = scn["faults.stop_after_s"]
+    outage = scn["faults.uart_outage"]
+    truth: dict[int, Any] = {}
+    wall0 = time.perf_counter()
+    stm32_phase = 0 if scn["link.ideal"] else scn["link.stm32_phase_us"]
+    rx_hook_install(fil, tlog)
+
+    def plant_task(now: int) -> None:
+        s = fil.plant_node.sample(now)
+        truth[now] = (s, fil.plant_node.tau_acting())
+
+    def jetson_task(now: int) -> None:
+        if outage and outage[0] * 1e6 <= now < outage[1] * 1e6:
+            return  # the cable is cut: nothing sent, nothing read
+        fil.jetson.tick()
+
+    def stm32_task(now: int) -> None:
+        k = (now - stm32_phase) // CONTROL_PERIOD_US
+        if stop_after is not None and now >= stop_after * 1e6:
+            raise RuntimeError(f"run stopped at t = {now / 1e6:g} s (faults.stop_after_s)")
+        io = fil.io
+        io.t_us, io.uart_in, io.uart_out = now, bytearray(), bytearray()
+        io.can_in, io.can_out, io.pwm = [], [], []
+        t0 = time.perf_counter()
+        report = fil.app.tick()
+        fil.compute_us.append(1e6 * (time.perf_counter() - t0))
+        if report.state is not State.BOOT and not fil.plant_node._started:
+            fil.plant_node.mark_started()
+        fil.reports.append(report)
+        t_k = now - stm32_phase
+        s, tau_act = truth.pop(t_k)
+        sample = TickSample(k, t_k, s, tau_act, report)
+        _fill_row(fil, ts, sample)
+        if rec is not None:
+            _record_tick(fil, rec, candump, sample)
+        if progress is not None and (k % max(1, n_ticks // 50) == 0 or k == n_ticks - 1):
+            progress(k + 1, n_ticks)
+
+    fil.sched.every(CONTROL_PERIOD_US, plant_task, phase_us=0, priority=0, name="plant")
+    fil.sched.every(CONTROL_PERIOD_US, jetson_task, phase_us=0, priority=1, name="jetson")
+    fil.sched.every(CONTROL_PERIOD_US, stm32_task, phase_us=stm32_phase, priority=2, name="stm32")
+    try:
+        end = (n_ticks - 1) * CONTROL_PERIOD_US + stm32_phase + 1
+        fil.sched.run_until(end)
+    finally:
+        if rec is not None:
+            rec.close()
+        if tlog is not None:
+            tlog.close()
+        if candump is not None:
+            candump.close()
+    wall = time.perf_counter() - wall0
+    summary = closed_loop.summarize(scn, ts)
+    summary["mode"] = "lockstep"
+    timing, fatal = timing_section(fil, scn)
+    summary["timing"] = timing
+    summary["links"] = link_section(fil)
+    summary["firmware_state"] = {
+        "final": fil.app.state.name,
+        "failsafe_entries": fil.app.counters.failsafe_entries,
+        "arm_refused": fil.app.counters.arm_refused,
+        "tracking_ticks": sum(1 for r in fil.reports if r.state is State.TRACKING),
+    }
+    result = RunResult(scn, ts, summary, wall)
+    return FilResult(result, fil, outputs, fatal)
+
+
+def rx_hook_install(fil: Fil, tlog: TlogWriter | None) -> None:
+    """Log every MAVLink frame that passes either receiver into the tlog (receive time)."""
+    if tlog is None:
+        return
+    clock = fil.sched.clock
+    for receiver in (fil.app.rx, fil.jetson.rx):
+        feed = receiver.feed
+
+        def logged(data: bytes, _feed: Any = feed) -> Any:
+            out = _feed(data)
+            for r in out:
+                tlog.write(clock.micros(), r.frame)
+            return out
+
+        receiver.feed = logged  # type: ignore[method-assign]
+
+
+def _fill_row(fil: Fil, ts: TimeSeries, sample: TickSample) -> None:
+    k, t_us, s, tau_act, report = (
+        sample.k,
+        sample.t_us,
+        sample.state,
+        sample.tau_act,
+        sample.report,
+    )
+    ref = fil.planner.reference(t_us)
+    row = ts.data[k]
+    c = ts.index
+    row[c["t_s"]] = t_us * 1e-6
+    row[c["x"] : c["x"] + 7] = (s.x, s.y, s.z, s.theta, s.u, s.r, s.w)
+    row[c["x_r"] : c["x_r"] + 7] = (ref.x, ref.y, ref.z, ref.theta, ref.u, ref.r, ref.w)
+    e = body_errors(Pose(ref.x, ref.y, ref.z, ref.theta), Pose(s.x, s.y, s.z, s.theta))
+    row[c["x_e"] : c["x_e"] + 4] = (e.x_e, e.y_e, e.z_e, e.theta_e)
+    res = report.result
+    if res is not None:
+        o = res.control
+        row[c["u_d"]: c["u_d"] + 17] = (
+            o.u_d, o.r_d, o.w_d, o.u_d_dot, o.r_d_dot, o.w_d_dot, o.td_u_v1, o.td_r_v1,
+            o.z1u, o.z2u, o.z3u, o.z1r, o.z2r, o.z3r, o.z1w, o.z2w, o.z3w,
+        )  # fmt: skip
+        row[c["tau_u"]: c["tau_u"] + 6] = (
+            o.tau_u, o.tau_w, o.tau_r, o.tau_u_cmd, o.tau_w_cmd, o.tau_r_cmd,
+        )  # fmt: skip
+    else:
+        row[c["tau_u"] : c["tau_u"] + 6] = 0.0
+    row[c["tau_u_act"] : c["tau_u_act"] + 3] = tau_act
+    plant = fil.plant_node.plant
+    nominal = closed_loop.make_controller_params(fil.scn).model
+    omega = plant.disturbance.omega(t_us)
+    water = plant.disturbance.water_velocity(t_us)
+    du, dr, dw = accelerations(plant.params, s, tau_act, omega, water)
+    row[c["f_u"] : c["f_u"] + 3] = (
+        du - nominal.a3 * tau_act[0],
+        dr - nominal.b3 * tau_act[2],
+        dw - nominal.c3 * tau_act[1],
+    )
+    ts.rows = k + 1
+
+
+def _record_tick(
+    fil: Fil, rec: Recorder, candump: CandumpWriter | None, sample: TickSample
+) -> None:
+    k, t_us, s, tau_act, report = (
+        sample.k,
+        sample.t_us,
+        sample.state,
+        sample.tau_act,
+        sample.report,
+    )
+    t_ns = report.t_us * 1000
+    ref = fil.planner.reference(t_us)
+    res = report.result
+    fw: dict[str, Any] = {}
+    if res is not None:
+        fw = _record_fields(res.control)
+    row = fil.io
+    rec.write(
+        "/tick",
+        t_ns,
+        {
+            "t_s": t_us * 1e-6,
+            "state": report.state.name,
+            "truth": {"x": s.x, "y": s.y, "z": s.z, "theta": s.theta, "u": s.u, "r": s.r, "w": s.w},
+            "reference": {
+                "x": ref.x,
+                "y": ref.y,
+                "z": ref.z,
+                "theta": ref.theta,
+                "u": ref.u,
+                "r": ref.r,
+                "w": ref.w,
+            },
+            "errors": {
+                name: float(v)
+                for name, v in zip(
+                    ("x_e", "y_e", "z_e", "theta_e"),
+                    (
+                        body_errors(
+                            Pose(ref.x, ref.y, ref.z, ref.theta), Pose(s.x, s.y, s.z, s.theta)
+                        ).__getattribute__(n)
+                        for n in ("x_e", "y_e", "z_e", "theta_e")
+                    ),
+                    strict=True,
+                )
+            },
+            "firmware": fw,
+            "ages_us": dict(zip(("reference", "fix", "yaw", "depth"), report.ages_us, strict=True)),
+            "pwm_us": list(report.pulses_us),
+            "tau_acting": list(tau_act),
+        },
+    )
+    rec.write("/stm32/io", t_ns, row.to_json())
+    for chunk in fil.uart.a_to_b.drain_chunks():
+        rec.write(
+            "/uart/jetson_to_stm32", chunk.t_us * 1000, uart_chunk_message(chunk, "jetson_to_stm32")
+        )
+    for chunk in fil.uart.b_to_a.drain_chunks():
+        rec.write(
+            "/uart/stm32_to_jetson", chunk.t_us * 1000, uart_chunk_message(chunk, "stm32_to_jetson")
+        )
+    for frame in fil.bus.drain_frames():
+        rec.write("/can/frames", frame.end_ns, can_frame_message(frame))
+        if candump is not None:
+            candump.write(frame.end_ns // 1000, frame.arbitration_id, frame.data)
+    uart_ab = fil.uart.a_to_b.tick_bytes().get(k, 0)
+    uart_ba = fil.uart.b_to_a.tick_bytes().get(k, 0)
+    arrivals = fil.plant_node.stats.last_pwm_arrival_us
+    late = arrivals[-1] - (t_us - CONTROL_PERIOD_US) if arrivals and arrivals[-1] >= 0 else None
+    rec.write(
+        "/timing",
+        t_ns,
+        {
+            "tick": k,
+            "uart_jetson_to_stm32_bytes": uart_ab,
+            "uart_stm32_to_jetson_bytes": uart_ba,
+            "uart_budget_bytes": fil.uart.a_to_b.budget_bytes,
+            "can_bits": fil.bus.tick_bits().get(k, 0),
+            "can_budget_bits": can_budget_bits(fil.scn["link.can.bitrate"]),
+            "pwm_arrival_after_tick_us": late,
+        },
+    )
+
+
+def _percentile(values: list[int], q: float) -> int | None:
+    return int(np.percentile(values, q)) if values else None
+
+
+def timing_section(fil: Fil, scn: Scenario) -> tuple[dict[str, Any], list[str]]:
+    """The ``timing`` section of summary.json and the fatal violations."""
+    cfg = fil.app.config
+    ages: dict[str, list[int]] = {n: [] for n in ("reference", "fix", "yaw", "depth")}
+    for r in fil.reports:
+        if r.state is State.TRACKING:
+            for name, a in zip(ages, r.ages_us, strict=True):
+                if a is not None:
+                    ages[name].append(a)
+    freshness = {
+        name: {
+            "stale_ticks": fil.app.counters.stale[name],
+            "stale_limit_us": cfg.stale_us[i],
+            "failsafe_limit_us": cfg.failsafe_us[i],
+            "age_p50_us": _percentile(ages[name], 50),
+            "age_max_us": max(ages[name]) if ages[name] else None,
+        }
+        for i, name in enumerate(ages)
+    }
+    baud = scn["link.uart.baud"]
+    uart_budget = uart_budget_bytes(baud)
+    uart: dict[str, Any] = {}
+    for direction, link in (
+        ("jetson_to_stm32", fil.uart.a_to_b),
+        ("stm32_to_jetson", fil.uart.b_to_a),
+    ):
+        per_tick = link.tick_bytes()
+        over = link.over_budget_ticks()
+        uart[direction] = {
+            "budget_bytes_per_tick": uart_budget,
+            "max_bytes_per_tick": max(per_tick.values()) if per_tick else 0,
+            "over_budget_ticks": len(over),
+            "dropped_bytes": link.stats().bytes_dropped,
+        }
+    extra = tuple(
+        budget.ExtraCanTraffic(f"extra{n}", int(e[0]), int(e[1]), 1e6 / int(e[2]))
+        for n, e in enumerate(scn["link.can.extra_traffic"])
+    )
+    static = budget.budget_report(
+        budget.LinkConfig(
+            baud=baud,
+            can_bitrate=scn["link.can.bitrate"],
+            profile=scn["link.telemetry"],
+            extra_can=extra,
+            signing=scn["link.signing"],
+        )
+    )
+    for u in static.uart:
+        d = uart[u.direction.value]
+        d["schedule_worst_tick_bytes"] = u.worst_tick_bytes
+        d["schedule_fits"] = u.fits
+        d["does_not_fit"] = list(u.not_fitting)
+    can_bits = fil.bus.tick_bits()
+    can_budget = can_budget_bits(scn["link.can.bitrate"])
+    can_over = sum(1 for b in can_bits.values() if b > can_budget)
+    can = {
+        "budget_bits_per_tick": can_budget,
+        "max_bits_per_tick": max(can_bits.values()) if can_bits else 0,
+        "max_load": (max(can_bits.values()) / can_budget) if can_bits else 0.0,
+        "mean_load": fil.bus.utilization(),
+        "over_budget_ticks": can_over,
+        "schedule_worst_tick_bits": static.can.worst_tick_bits,
+        "schedule_fits": static.can.fits,
+        "does_not_fit": list(static.can.not_fitting),
+    }
+    ps = fil.plant_node.stats
+    deadline = {
+        "pwm_deadline_misses": ps.deadline_misses,
+        "pwm_ticks_received": ps.pwm_ticks,
+        "ticks_checked": len(ps.last_pwm_arrival_us),
+    }
+    stale_total = sum(int(v["stale_ticks"] or 0) for v in freshness.values())
+    budget_total = (
+        sum(d["over_budget_ticks"] + d["dropped_bytes"] for d in uart.values()) + can_over
+    )
+    violations = {
+        "freshness": stale_total + fil.app.counters.failsafe_entries,
+        "budget": budget_total,
+        "deadline": ps.deadline_misses,
+    }
+    fatal = [
+        f"{name}: {violations[name]} violation(s)"
+        for name in check_fatal(scn)
+        if violations[name] > 0
+    ]
+    section = {
+        "freshness": freshness,
+        "uart": uart,
+        "can": can,
+        "deadline": deadline,
+        "violations": violations,
+        "fatal": list(check_fatal(scn)),
+    }
+    return section, fatal
+
+
+def link_section(fil: Fil) -> dict[str, Any]:
+    """Link statistics: bytes and frames per direction, utilization, errors by kind."""
+    out: dict[str, Any] = {}
+    for direction, link, rx in (
+        ("jetson_to_stm32", fil.uart.a_to_b, fil.app.rx),
+        ("stm32_to_jetson", fil.uart.b_to_a, fil.jetson.rx),
+    ):
+        st = link.stats()
+        out[f"uart_{direction}"] = {
+            "bytes_written": st.bytes_written,
+            "bytes_delivered": st.bytes_delivered,
+            "bytes_dropped": st.bytes_dropped,
+            "utilization": link.utilization(),
+            "frames_ok": rx.counters.frames_ok,
+            "errors": {k: v for k, v in rx.counters.as_dict().items() if k != "frames_ok" and v},
+        }
+    nodes = fil.bus.node_stats()
+    out["can"] = {
+        "utilization": fil.bus.utilization(),
+        "nodes": {name: _record_fields(st) for name, st in nodes.items()},
+        "stm32_rx_errors": {
+            k: v for k, v in fil.app.can_rx.totals().as_dict().items() if k != "frames_ok" and v
+        },
+        "stm32_rx_frames_ok": fil.app.can_rx.totals().frames_ok,
+        "plant_rx_errors": {
+            k: v for k, v in fil.plant_node.rx.totals().as_dict().items() if k != "frames_ok" and v
+        },
+    }
+    return out
+
+
+def recording_digest(path: Path) -> str:
+    """SHA-256 of a recording (two runs of one scenario and seed give the same)."""
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+__all__ = ["CONTROL_PERIOD_S", "Fil", "FilResult", "build", "metrics", "run"]
