@@ -352,12 +352,17 @@ def load_cantools_database() -> Any:
             raise DatabaseError(f"cannot load {DBC_NAME}: {err}") from err
 
 
+def compile_database(db: Any) -> CanDatabase:
+    """Compile a cantools database to fast layouts; DatabaseError names what the codec
+    cannot represent (big-endian or unbounded signals, missing E2E fields or attributes)."""
+    layouts = tuple(sorted((_compile_message(m) for m in db.messages), key=lambda m: m.frame_id))
+    return CanDatabase(layouts)
+
+
 @functools.cache
 def load_database() -> CanDatabase:
     """The packaged DBC compiled to fast layouts (loaded once; the result is immutable)."""
-    db = load_cantools_database()
-    layouts = tuple(sorted((_compile_message(m) for m in db.messages), key=lambda m: m.frame_id))
-    return CanDatabase(layouts)
+    return compile_database(load_cantools_database())
 
 
 class CanTransmitter:

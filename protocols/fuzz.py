@@ -57,9 +57,13 @@ def mutate_mavlink(frame: bytes, kind: str, r: np.ndarray) -> bytes:
     elif kind == "insert":
         at = 1 + int(r[0]) % (n - 1)
         ins = bytearray(int(x) & 0xFF for x in r[1 : 2 + int(r[5]) % 4])
-        if ins[0] == b[at]:  # else the frame could survive whole, shifted by the insert
-            ins[0] ^= 0xFF
-        b[at:at] = ins
+        out = b[:at] + ins + b[at:]
+        k = 0
+        while frame in out:  # the frame survived whole, shifted by the insert: not a mutation
+            ins[k % len(ins)] = (ins[k % len(ins)] + 1) & 0xFF
+            out = b[:at] + ins + b[at:]
+            k += 1
+        b = out
     elif kind == "overwrite":
         at = 1 + int(r[0]) % (n - 1)
         b[at] = (b[at] + 1 + int(r[1]) % 255) & 0xFF

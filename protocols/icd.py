@@ -270,12 +270,13 @@ def _mavlink_section() -> list[str]:
         "magic, checks flags, id and length from the header, waits for the whole frame, checks",
         "the CRC, then signing, sequence, decoding (pymavlink `parse_buffer`), target and field",
         "values. After a failed candidate it resyncs one byte later, so valid frames inside or",
-        "right after a corrupted one still decode; a bad signature rescans the signature",
-        "block (a truncated signed frame is followed by the next frame). A corrupted length",
-        "byte can hold back the frames behind it until the claimed length (≤ 280 B, 24 ms at",
-        "115200) has arrived. Every dropped frame is counted under exactly one kind; failed",
-        "candidates inside a region already counted are not counted again. MAVLink 1 frames",
-        "are not part of the link (skipped bytes).",
+        "right after a corrupted one still decode. A frame whose signature fails is resynced",
+        "one byte on too (its framing proves nothing); a replayed frame has its signature",
+        "block rescanned (a frame cut short borrows the next frame's first bytes). A corrupted",
+        "length byte can hold back the frames behind it until the claimed length (≤ 280 B,",
+        "24 ms at 115200) has arrived. Every dropped frame is counted under exactly one",
+        "kind; failed candidates inside a region already counted are not counted again.",
+        "MAVLink 1 frames are not part of the link (skipped bytes).",
         "",
     ]
     L += _table(
@@ -450,10 +451,13 @@ def _budget_section() -> list[str]:
     L += _table(
         ["Direction", "Message", "Rate", "Frame [B]", "Worst tick [B]", "Average [B/tick]"], rows
     )
+    full57 = bd.budget_report(bd.LinkConfig(baud=57_600, profile=bd.FULL_PROFILE))
+    broken = [_DIR_LABEL[u.direction] for u in full57.uart if not u.fits]
     L += [
         "",
-        "The `full` profile (everything at 50 Hz) does not fit at 57600 baud in either",
-        "direction: it is the built-in budget-violation case.",
+        "The `full` profile (everything at 50 Hz) at 57600 baud does not fit in: "
+        + (", ".join(broken) or "none")
+        + ". It is the built-in budget-violation case.",
         "",
         "**CAN bus** (worst-case bit stuffing, intermission included; each frame charged",
         "⌈20 ms / cycle⌉ times in the worst tick since the nodes are not synchronised):",

@@ -345,7 +345,7 @@ class MavlinkReceiver:
         self._buf = bytearray()
         self._bad_until = 0  # buffer index before which failed candidates are not recounted
         self._c = MavlinkRxCounters()
-        self._rescan = False  # set by _accept: rescan the signature block of a refused frame
+        self._rescan = ""  # set by _accept: "frame" or "signature" — what to rescan
         self._mav = self._new_parser()
         self.last_drop = ""  # why the most recent frame was dropped (diagnostics)
 
@@ -431,10 +431,14 @@ class MavlinkReceiver:
             frame = bytes(buf[pos : pos + total])
             got = self._accept(frame, spec, signed)
             if got is None and self._rescan:
-                # The signature block may hold the start of the next frame (a frame cut
-                # short in its signature): rescan it, without recounting candidates in it.
+                # A frame cut short borrows the next frame's first bytes. Not authentic
+                # (bad signature): its framing proves nothing, resync one byte on. Replayed
+                # (authentic): rescan only its signature block. Candidates inside are not
+                # counted again.
                 self._bad_until = pos + total
-                pos = end_crc + CRC_LEN
+                skip = 1 if self._rescan == "frame" else end_crc + CRC_LEN - pos
+                self._c.bytes_skipped += skip
+                pos += skip
                 continue
             pos += total
             self._bad_until = pos  # a valid frame ends any corrupted region
@@ -451,14 +455,14 @@ class MavlinkReceiver:
         link_id: int | None = None
         stamp: int | None = None
         verified = False
-        self._rescan = False
+        self._rescan = ""
         if signed and self._key is not None:
             link_id = frame[-13]
             stamp = int.from_bytes(frame[-12:-6], "little")
             # Signature first: a forged frame must not touch the stream's timestamp.
             if frame_signature(self._key, frame[:-6]) != frame[-6:]:
                 self._drop("bad_signature", f"{name} signature does not verify")
-                self._rescan = True
+                self._rescan = "frame"
                 return None
             key = (link_id, sysid, compid)
             last = self._stream_ts.get(key)
@@ -466,7 +470,7 @@ class MavlinkReceiver:
                 last is None and stamp + NEW_STREAM_WINDOW < self._now
             ):
                 self._drop("replayed", f"{name} signing timestamp {stamp} not newer")
-                self._rescan = True
+                self._rescan = "signature"
                 return None
             self._stream_ts[key] = stamp
             self._now = max(self._now, stamp)
