@@ -12,7 +12,7 @@ import sys
 from collections.abc import Sequence
 
 from firmware_py.errors import FirmwareError
-from hil_bridge.errors import BridgeError
+from hil_bridge.errors import BridgeError, RecordingInterrupted
 from protocols.errors import ProtocolError
 from sim_plant.errors import PlantError
 
@@ -22,6 +22,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "reproduce": ("hil_bridge.reproduce", "reproduce the paper's Tables 2-4 and figures"),
     "params": ("hil_bridge.cmd_params", "list every scenario parameter with range and unit"),
     "icd": ("protocols.icd", "render or check the interface control document"),
+    "vectors": ("hil_bridge.cmd_vectors", "export fixed-point golden vectors of a scenario"),
 }
 
 
@@ -45,6 +46,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         code: int = args.handler(args)
+    except RecordingInterrupted as exc:
+        print(f"tasr-fil {args.command}: {exc}", file=sys.stderr)
+        return 128 + exc.signum
     except (BridgeError, FirmwareError, PlantError, ProtocolError) as exc:
         print(f"tasr-fil {args.command}: error: {exc}", file=sys.stderr)
         return 2

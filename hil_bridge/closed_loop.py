@@ -157,11 +157,24 @@ def make_sensors(scn: Scenario) -> Sensors:
             SensorParams(
                 period_us=scn["sensors.position_period_us"],
                 noise_std=scn["sensors.position_noise_m"],
+                quantization=scn["sensors.position_quantization_m"],
             ),
             seed=seed * 8 + 3,
         ),
-        depth=DepthSensor(SensorParams(noise_std=scn["sensors.depth_noise_m"]), seed=seed * 8 + 4),
-        imu=Imu(SensorParams(noise_std=scn["sensors.yaw_noise_rad"]), seed=seed * 8 + 5),
+        depth=DepthSensor(
+            SensorParams(
+                noise_std=scn["sensors.depth_noise_m"],
+                quantization=scn["sensors.depth_quantization_m"],
+            ),
+            seed=seed * 8 + 4,
+        ),
+        imu=Imu(
+            SensorParams(
+                noise_std=scn["sensors.yaw_noise_rad"],
+                quantization=scn["sensors.yaw_quantization_rad"],
+            ),
+            seed=seed * 8 + 5,
+        ),
     )
 
 

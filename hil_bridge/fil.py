@@ -18,6 +18,7 @@ recording.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import time
@@ -218,12 +219,17 @@ def build(scn: Scenario) -> Fil:
     depth_port = bus.attach("depth", rx_fifo_frames=fifo, tx_mailboxes=16)
     for n, entry in enumerate(scn["link.can.extra_traffic"]):
         try:
-            fid, dlc, period = (int(v) for v in entry)
+            values = [int(v) for v in entry]
+            if len(values) not in (3, 4):
+                raise ValueError(entry)
         except (TypeError, ValueError) as exc:
             raise ScenarioError(
-                "link.can.extra_traffic", entry, "[[id, dlc, period_us], ...] of integers"
+                "link.can.extra_traffic",
+                entry,
+                "[[id, dlc, period_us] or [id, dlc, period_us, start_us], ...] of integers",
             ) from exc
-        bus.add_traffic(f"extra{n}", fid, dlc, period)
+        fid, dlc, period = values[:3]
+        bus.add_traffic(f"extra{n}", fid, dlc, period, phase_us=values[3] if len(values) > 3 else 0)
     _faults(scn, bus)
 
     signing = signing_config(scn)
@@ -371,16 +377,16 @@ def run(
     fil.sched.every(CONTROL_PERIOD_US, plant_task, phase_us=0, priority=0, name="plant")
     fil.sched.every(CONTROL_PERIOD_US, jetson_task, phase_us=0, priority=1, name="jetson")
     fil.sched.every(CONTROL_PERIOD_US, stm32_task, phase_us=stm32_phase, priority=2, name="stm32")
-    try:
+    with contextlib.ExitStack() as stack:
+        # the recorder finishes its file on SIGTERM/SIGINT and on any exception (a crash
+        # leaves a readable recording up to the last tick written)
+        for closer in (tlog, candump):
+            if closer is not None:
+                stack.callback(closer.close)
+        if rec is not None:
+            stack.enter_context(rec)
         end = (n_ticks - 1) * CONTROL_PERIOD_US + stm32_phase + 1
         fil.sched.run_until(end)
-    finally:
-        if rec is not None:
-            rec.close()
-        if tlog is not None:
-            tlog.close()
-        if candump is not None:
-            candump.close()
     wall = time.perf_counter() - wall0
     summary = closed_loop.summarize(scn, ts)
     summary["mode"] = "lockstep"
@@ -616,9 +622,8 @@ def timing_section(fil: Fil, scn: Scenario) -> tuple[dict[str, Any], list[str]]:
         "ticks_checked": len(ps.last_pwm_arrival_us),
     }
     stale_total = sum(int(v["stale_ticks"] or 0) for v in freshness.values())
-    budget_total = (
-        sum(d["over_budget_ticks"] + d["dropped_bytes"] for d in uart.values()) + can_over
-    )
+    # one violation per (link direction, tick) over its budget, and per tick with UART drops
+    budget_total = sum(d["over_budget_ticks"] for d in uart.values()) + can_over
     violations = {
         "freshness": stale_total + fil.app.counters.failsafe_entries,
         "budget": budget_total,

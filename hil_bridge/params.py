@@ -256,6 +256,33 @@ PARAMS: tuple[Param, ...] = (
         minimum=0.0,
         maximum=10.0,
     ),
+    _P(
+        "sensors.yaw_quantization_rad",
+        float,
+        1e-4,
+        "IMU yaw resolution (the CAN frame's 1e-4 rad LSB; 0 = continuous)",
+        unit="rad",
+        minimum=0.0,
+        maximum=0.1,
+    ),
+    _P(
+        "sensors.depth_quantization_m",
+        float,
+        1e-3,
+        "depth resolution (the CAN frame's 1 mm LSB; 0 = continuous)",
+        unit="m",
+        minimum=0.0,
+        maximum=1.0,
+    ),
+    _P(
+        "sensors.position_quantization_m",
+        float,
+        0.0,
+        "position-fix resolution (0 = continuous)",
+        unit="m",
+        minimum=0.0,
+        maximum=1.0,
+    ),
     # how the firmware meets the plant
     _P(
         "mode",
@@ -347,7 +374,12 @@ PARAMS: tuple[Param, ...] = (
         choices=("socketcand", "socketcan"),
     ),
     _P("link.can.channel", str, "can0", "CAN channel name (socketcan: the interface)"),
-    _P("link.can.extra_traffic", list, [], "other traffic on the bus: [[id, dlc, period_us], ...]"),
+    _P(
+        "link.can.extra_traffic",
+        list,
+        [],
+        "other traffic on the bus: [[id, dlc, period_us(, start_us)], ...]",
+    ),
     _P(
         "link.telemetry",
         str,

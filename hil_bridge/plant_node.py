@@ -28,7 +28,8 @@ from sim_plant.sensors import DepthSensor, Imu, PositionFix
 
 YAW_LSB_RAD = 1e-4  # [rad] IMU_YAW.Yaw raw unit
 DEPTH_LSB_M = 1e-3  # [m] DEPTH.Depth raw unit
-TAU_FORCE_LSB_N = 2.0**-12  # [N] TAU_ACHIEVED.TauU/TauW raw unit
+TAU_FORCE_LSB_N = 2.0**-12  # [N] TAU_ACHIEVED.TauU raw unit
+TAU_HEAVE_LSB_N = 2.0**-16  # [N] TAU_ACHIEVED.TauW raw unit
 TAU_MOMENT_LSB_NM = 2.0**-15  # [N·m] TAU_ACHIEVED.TauR raw unit
 HEARTBEAT_PERIOD_US = 100_000  # [µs] node heartbeats
 PWM_FIRST_FRAME = "PWM_CMD_0"
@@ -115,7 +116,7 @@ class PlantNode:
             elif d.name == "TAU_ACHIEVED":
                 self.tau = (
                     d.raw["TauU"] * TAU_FORCE_LSB_N,
-                    d.raw["TauW"] * TAU_FORCE_LSB_N,
+                    d.raw["TauW"] * TAU_HEAVE_LSB_N,
                     d.raw["TauR"] * TAU_MOMENT_LSB_NM,
                 )
                 self.stats.tau_frames += 1

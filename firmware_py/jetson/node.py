@@ -42,7 +42,7 @@ from protocols.mavlink_world import (
 
 MODE_TRACKING = 1  # the STM32's custom mode that follows the reference stream
 HEARTBEAT_PERIOD_TICKS = 50  # 1 Hz
-COMMAND_RETRY_TICKS = 5  # [ticks] 100 ms between retries of an unacknowledged command
+COMMAND_RETRY_TICKS = 2  # [ticks] 40 ms between retries of an unacknowledged command
 
 
 @dataclass

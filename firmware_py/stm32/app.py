@@ -73,7 +73,8 @@ from protocols.mavlink_world import (
 PWM_CHANNELS = 18
 YAW_LSB_RAD = 1e-4  # [rad] IMU_YAW.Yaw raw unit (DBC)
 DEPTH_LSB_M = 1e-3  # [m] DEPTH.Depth raw unit (DBC)
-TAU_FORCE_LSB_N = 2.0**-12  # [N] TAU_ACHIEVED.TauU/TauW raw unit (DBC)
+TAU_FORCE_LSB_N = 2.0**-12  # [N] TAU_ACHIEVED.TauU raw unit (DBC)
+TAU_HEAVE_LSB_N = 2.0**-16  # [N] TAU_ACHIEVED.TauW raw unit (DBC)
 TAU_MOMENT_LSB_NM = 2.0**-15  # [N·m] TAU_ACHIEVED.TauR raw unit (DBC)
 HEARTBEAT_PERIOD_TICKS = 5  # 100 ms STM32 CAN heartbeat
 MODE_TRACKING = 1  # custom_mode: follow the reference stream (the only flight mode)
@@ -101,6 +102,7 @@ class AppConfig:
     stale_us: tuple[int, int, int, int] = (40_000, 60_000, 40_000, 40_000)
     # [µs] an input older than this while armed sends the firmware to FAILSAFE
     failsafe_us: tuple[int, int, int, int] = (200_000, 500_000, 200_000, 200_000)
+    boot_grace_us: int = 500_000  # [µs] inputs missing at boot are not counted stale before
     telemetry_profile: str = budget.DEFAULT_PROFILE
     signing: SigningConfig | None = field(default_factory=SigningConfig)
     send_tau_frame: bool = False  # ideal-actuator rehearsal: the plant applies τ directly
@@ -184,6 +186,7 @@ class FirmwareApp:
         self.last_result: TickResult | None = None
         self.pulses: tuple[int, ...] = failsafe_pulses()
         self.pending_acks: list[CommandAck] = []
+        self.pending_commands: list[tuple[CommandLong, int, int]] = []
         # newest inputs and their times [µs] (measurement time where the wire carries it)
         self.refs: list[Reference] = []  # up to two: the Jetson sends one tick ahead
         self.ref_rx_us: int | None = None
@@ -212,7 +215,8 @@ class FirmwareApp:
             elif isinstance(msg, Heartbeat):
                 self.jetson_hb_us = now
             elif isinstance(msg, CommandLong):
-                self._command(msg, rec.system_id, rec.component_id)
+                # handled after every input of this tick is in (an arm checks freshness)
+                self.pending_commands.append((msg, rec.system_id, rec.component_id))
         return len(data)
 
     def _drain_can(self) -> int:
@@ -284,11 +288,17 @@ class FirmwareApp:
         now = self.clock.micros()
         n_uart = self._drain_uart(now)
         n_can = self._drain_can()
+        for cmd, sysid, compid in self.pending_commands:
+            self._command(cmd, sysid, compid)
+        self.pending_commands.clear()
         ages = self._ages(now)
         c = self.counters
         c.ticks += 1
+        counting = self.state is not State.BOOT or now >= self.config.boot_grace_us
         for name, age, lim in zip(INPUTS, ages, self.config.stale_us, strict=True):
-            if self.state is not State.BOOT and (age is None or age > lim):
+            if name == "reference" and self.state is State.BOOT:
+                continue  # the reference stream only matters once armed
+            if counting and (age is None or age > lim):
                 c.stale[name] += 1
         if self.state in (State.ARMED, State.TRACKING):
             limits = self.config.failsafe_us
@@ -342,7 +352,7 @@ class FirmwareApp:
                 a = result.applied
                 raw = [
                     round(a.tau_u / TAU_FORCE_LSB_N),
-                    round(a.tau_w / TAU_FORCE_LSB_N),
+                    round(a.tau_w / TAU_HEAVE_LSB_N),
                     round(a.tau_r / TAU_MOMENT_LSB_NM),
                 ]
             else:
