@@ -130,6 +130,15 @@ TIMING_SCHEMA = {
         "pwm_arrival_after_tick_us": {"type": ["integer", "null"]},
     },
 }
+CAN_TICK_SCHEMA = {
+    "title": "tasr.CanFramesOfTick",
+    "type": "object",
+    "description": "Every CAN frame that completed on the bus during one control tick",
+    "properties": {
+        "tick": {"type": "integer"},
+        "frames": {"type": "array", "items": CAN_FRAME_SCHEMA},
+    },
+}
 DECODED_SCHEMA = {
     "title": "tasr.DecodedFrame",
     "type": "object",
@@ -186,6 +195,7 @@ class Fil:
     planner: Any
     reports: list[TickReport] = field(default_factory=list)
     compute_us: list[float] = field(default_factory=list)
+    nominal: Any = None  # the controller's nominal model (for the true lumped disturbance)
 
 
 def build(scn: Scenario) -> Fil:
@@ -267,7 +277,8 @@ def build(scn: Scenario) -> Fil:
         ideal_actuators=ideal_act,
         on_fix=jetson.set_fix,
     )
-    return Fil(scn, sched, uart, bus, jetson, app, node, io, pwm, planner)
+    nominal = closed_loop.make_controller_params(scn).model
+    return Fil(scn, sched, uart, bus, jetson, app, node, io, pwm, planner, nominal=nominal)
 
 
 def _faults(scn: Scenario, bus: EmulatedCanBus) -> None:
@@ -331,7 +342,7 @@ def run(
             ("/stm32/io", IO_SCHEMA),
             ("/uart/jetson_to_stm32", UART_CHUNK_SCHEMA),
             ("/uart/stm32_to_jetson", UART_CHUNK_SCHEMA),
-            ("/can/frames", CAN_FRAME_SCHEMA),
+            ("/can/frames", CAN_TICK_SCHEMA),
             ("/mavlink/decoded", DECODED_SCHEMA),
             ("/can/decoded", DECODED_SCHEMA),
         ):
@@ -450,7 +461,7 @@ def _fill_row(fil: Fil, ts: TimeSeries, sample: TickSample) -> None:
         row[c["tau_u"] : c["tau_u"] + 6] = 0.0
     row[c["tau_u_act"] : c["tau_u_act"] + 3] = tau_act
     plant = fil.plant_node.plant
-    nominal = closed_loop.make_controller_params(fil.scn).model
+    nominal = fil.nominal
     omega = plant.disturbance.omega(t_us)
     water = plant.disturbance.water_velocity(t_us)
     du, dr, dw = accelerations(plant.params, s, tau_act, omega, water)
@@ -523,12 +534,16 @@ def _record_tick(
         rec.write(
             "/uart/stm32_to_jetson", chunk.t_us * 1000, uart_chunk_message(chunk, "stm32_to_jetson")
         )
-    for frame in fil.bus.drain_frames():
-        rec.write("/can/frames", frame.end_ns, can_frame_message(frame))
+    frames = fil.bus.drain_frames()
+    if frames:
+        rec.write(
+            "/can/frames", t_ns, {"tick": k, "frames": [can_frame_message(f) for f in frames]}
+        )
         if candump is not None:
-            candump.write(frame.end_ns // 1000, frame.arbitration_id, frame.data)
-    uart_ab = fil.uart.a_to_b.tick_bytes().get(k, 0)
-    uart_ba = fil.uart.b_to_a.tick_bytes().get(k, 0)
+            for frame in frames:
+                candump.write(frame.end_ns // 1000, frame.arbitration_id, frame.data)
+    uart_ab = fil.uart.a_to_b.bytes_in_tick(k)
+    uart_ba = fil.uart.b_to_a.bytes_in_tick(k)
     arrivals = fil.plant_node.stats.last_pwm_arrival_us
     late = arrivals[-1] - (t_us - CONTROL_PERIOD_US) if arrivals and arrivals[-1] >= 0 else None
     rec.write(
@@ -539,7 +554,7 @@ def _record_tick(
             "uart_jetson_to_stm32_bytes": uart_ab,
             "uart_stm32_to_jetson_bytes": uart_ba,
             "uart_budget_bytes": fil.uart.a_to_b.budget_bytes,
-            "can_bits": fil.bus.tick_bits().get(k, 0),
+            "can_bits": fil.bus.bits_in_tick(k),
             "can_budget_bits": can_budget_bits(fil.scn["link.can.bitrate"]),
             "pwm_arrival_after_tick_us": late,
         },

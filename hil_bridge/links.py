@@ -341,6 +341,10 @@ class EmulatedUartLink:
         """
         return dict(sorted(self._tick_bytes.items()))
 
+    def bytes_in_tick(self, tick: int) -> int:
+        """Bytes whose serialization started in ``tick`` (0 when none): O(1)."""
+        return self._tick_bytes.get(tick, 0)
+
     def over_budget_ticks(self) -> dict[int, int]:
         """Ticks whose byte count exceeds :attr:`budget_bytes`, with their counts."""
         budget = self.budget_bytes
@@ -1023,6 +1027,11 @@ class EmulatedCanBus:
         """Worst-case bits of the frames started in each tick, keyed by tick index."""
         self._advance_to_now()
         return dict(sorted(self._tick_bits.items()))
+
+    def bits_in_tick(self, tick: int) -> int:
+        """Worst-case bits of the frames started in ``tick`` so far (0 when none)."""
+        self._advance_to_now()
+        return self._tick_bits.get(tick, 0)
 
     def tick_load(self) -> dict[int, float]:
         """Bus load per tick: bits used / bits available."""
