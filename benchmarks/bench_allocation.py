@@ -32,15 +32,12 @@ from firmware_py.stm32.allocation import (
     AllocParams,
     allocate,
     allocate_q,
-    heave_capacity,
     quantize_params,
 )
 from firmware_py.stm32.pwm import PwmMode, PwmParams, pwm_frame
 from firmware_py.stm32.qmath import new_sat_counters, to_q
 
-P = AllocParams()
-Q = quantize_params(P)
-FF, MF = Q.force_frac_bits, Q.moment_frac_bits
+FF, MF = quantize_params().force_frac_bits, quantize_params().moment_frac_bits
 TICK_S = 0.02  # [s] control period
 
 CASES: dict[str, tuple[float, float, float]] = {
@@ -55,13 +52,14 @@ def us_per_call(stmt: str, env: dict[str, object], number: int, repeat: int) -> 
     return min(timeit.repeat(stmt, globals=env, number=number, repeat=repeat)) / number * 1e6
 
 
-def bench(number: int, repeat: int) -> None:
+def bench(p: AllocParams, number: int, repeat: int) -> None:
     """Print µs per call of each entry point."""
     env: dict[str, object] = {
+        "P": p,
+        "Q": quantize_params(p),
         "allocate": allocate,
         "allocate_q": allocate_q,
         "pwm_frame": pwm_frame,
-        "Q": Q,
         "RUN": PwmMode.RUN,
         "PP": PwmParams(),
         "cnt": new_sat_counters(N_SAT_COUNTERS),
@@ -70,11 +68,11 @@ def bench(number: int, repeat: int) -> None:
     for label, (tu, tw, tr) in CASES.items():
         env["f"] = (tu, tw, tr)
         env["q"] = (to_q(tu, FF), to_q(tw, FF), to_q(tr, MF))
-        t_f = us_per_call("allocate(*f)", env, number, repeat)
+        t_f = us_per_call("allocate(*f, P)", env, number, repeat)
         t_q = us_per_call("allocate_q(Q, *q, counters=cnt)", env, number, repeat)
         print(f"{'allocate     ' + label:44s} {t_f:8.1f}")
         print(f"{'allocate_q   ' + label:44s} {t_q:8.1f}")
-    a = allocate_q(Q, to_q(1.0, FF), to_q(-1.0, FF), to_q(0.01, MF))
+    a = allocate_q(quantize_params(p), to_q(1.0, FF), to_q(-1.0, FF), to_q(0.01, MF))
     env["F"], env["g"] = a.F_q, a.gamma_q
     t_pwm = us_per_call("pwm_frame(F, g, RUN, PP)", env, number, repeat)
     print(f"{'pwm_frame    RUN':44s} {t_pwm:8.1f}")
@@ -88,28 +86,24 @@ def _longest_run(flags: np.ndarray) -> int:
     return best
 
 
-def saturation(path: Path) -> None:
+def saturation(p: AllocParams, path: Path) -> None:
     """Replay one time series through both allocators and print saturation statistics."""
+    q = quantize_params(p)
     d = np.load(path)
     t, tu, tw, tr = d["t_s"], d["tau_u"], d["tau_w"], d["tau_r"]
     n = len(t)
     flags = np.zeros((n, 3), dtype=bool)
     err = np.zeros((n, 3))
-    deficit = np.zeros(n)  # heave lost if surge were kept instead (surge-first priority)
     cnt = new_sat_counters(N_SAT_COUNTERS)
     for k in range(n):
-        a = allocate(float(tu[k]), float(tw[k]), float(tr[k]))
+        a = allocate(float(tu[k]), float(tw[k]), float(tr[k]), p)
         flags[k] = (a.sat_surge, a.sat_heave, a.sat_yaw)
         ach = (a.achieved.tau_u, a.achieved.tau_w, a.achieved.tau_r)
         err[k] = np.abs(np.subtract(ach, (tu[k], tw[k], tr[k])))
-        budget = max(0.0, 4 * P.thrust_max_n - abs(float(tr[k])) / P.lever_arm_m)
-        u_kept = float(np.clip(tu[k], -budget, budget))
-        cap = heave_capacity(u_kept, float(tr[k]))
-        deficit[k] = max(0.0, abs(float(tw[k])) - (cap if cap is not None else 0.0))
-        allocate_q(Q, to_q(tu[k], FF), to_q(tw[k], FF), to_q(tr[k], MF), counters=cnt)
+        allocate_q(q, to_q(tu[k], FF), to_q(tw[k], FF), to_q(tr[k], MF), counters=cnt)
     late = t >= 20.0
     anyf: np.ndarray = np.any(flags, axis=1)
-    print(f"{path}: {n} ticks, {t[-1] + TICK_S:.0f} s")
+    print(f"{path}: {n} ticks, {t[-1] + TICK_S:.0f} s, {p}")
     for label, sel in (("whole run", np.ones(n, dtype=bool)), ("t >= 20 s", late)):
         pct = 100 * flags[sel].mean(axis=0)
         print(
@@ -126,10 +120,6 @@ def saturation(path: Path) -> None:
         f"yaw {err[:, 2].mean():.2e} / {err[:, 2].max():.2e} N·m"
     )
     print(f"  longest saturated stretch {_longest_run(anyf) * TICK_S:.2f} s")
-    print(
-        f"  surge-first instead: heave short on {100 * np.mean(deficit > 0):.1f} % of ticks, "
-        f"mean {deficit.mean():.3f} N, max {deficit.max():.3f} N"
-    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -138,12 +128,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--number", type=int, default=2_000, help="calls per run")
     parser.add_argument("--repeat", type=int, default=5, help="runs; the best is kept")
     parser.add_argument("--timeseries", type=Path, nargs="+", default=None, metavar="NPZ")
+    parser.add_argument(
+        "--heave-slack", type=float, default=AllocParams().heave_slack_n, help="ε [N]"
+    )
+    parser.add_argument("--surge-first", action="store_true", help="heave_over_surge=False")
     args = parser.parse_args(argv)
+    p = AllocParams(heave_slack_n=args.heave_slack, heave_over_surge=not args.surge_first)
     if args.timeseries:
         for path in args.timeseries:
-            saturation(path)
+            saturation(p, path)
         return 0
-    bench(args.number, args.repeat)
+    bench(p, args.number, args.repeat)
     return 0
 
 

@@ -26,15 +26,20 @@ the feasible set is NOT convex, and heave capacity H(τu, m) = P(|A12|) + P(|A34
 non-monotone in τu (with m = 0: 1.9 N at τu = 0 and at |τu| = 4hc = 3.29 N, 0.95 N at
 |τu| = 2hc).
 
-Priority when τ cannot be achieved (lexicographic, each stage exact):
+Priority when τ cannot be achieved (lexicographic with a slack on heave):
 
 1. yaw: m is clamped to |m| ≤ 4 Fm (|τr| ≤ 0.475 N·m); never traded for heave or surge;
 2. surge is clamped to the horizontal budget |τu| ≤ 4 Fm - |m|;
-3. heave: if |τw| ≤ H(τu, m) the command is achieved exactly; otherwise surge is given up
-   for heave: the achieved surge is the value closest to the command ON THE SEGMENT from
-   the command to 0 (surge is only reduced, never amplified or reversed) at which the heave
-   fits; if no point of the segment fits, heave saturates at the segment's best capacity and
-   surge is the largest point reaching it.
+3. heave: if |τw| ≤ H(τu, m) the command is achieved exactly. Otherwise let H* be the best
+   capacity on the SEGMENT from the surge command to 0 (surge is only reduced, never
+   amplified or reversed) and V* = min(|τw|, H*) - ε, ε = ``heave_slack_n`` (0.05 N). If
+   H(τu, m) ≥ V*, surge is kept and heave is H(τu, m) (short by < ε); else surge is given
+   up just enough: the largest |τu| on the segment with H ≥ V*, heave V*. The slack keeps
+   newtons of surge from being thrown away for millinewtons of heave (the feasible set is
+   not convex, so a strict order would jump between capacity branches on any excess), and
+   makes the switch continuous in |τw| at its threshold. With ε = 0 the order is strictly
+   lexicographic. (``heave_over_surge = False`` selects the other order for experiments:
+   surge kept, heave clamped to H(τu, m).)
 
 H is piecewise affine or monotone between at most 9 breakpoints (where |A| crosses 0, hc,
 2hc), so stage 3 is a scan of ≤ 9 closed-form values, then one root: exact linear
@@ -96,6 +101,8 @@ class AllocParams:
     thrust_max_n: float = THRUST_LIMIT_N  # [N] Fm, |F_i| ≤ Fm
     ankle_limit_rad: float = ANKLE_LIMIT_RAD  # [rad] γmax, |γ_i| ≤ γmax
     lever_arm_m: float = LEVER_ARM_M  # [m] l
+    heave_over_surge: bool = True  # stage 3 order; False: surge kept, heave clamped
+    heave_slack_n: float = 0.05  # [N] heave shortfall accepted before surge is given up
 
     def __post_init__(self) -> None:
         _in_range("thrust_max_n", self.thrust_max_n, 1e-3, 8.0, "[N]")
@@ -103,6 +110,9 @@ class AllocParams:
         _in_range("ankle_limit_rad", self.ankle_limit_rad, math.pi / 180, math.pi / 4, "[rad]")
         # 1/l < 64 and l < 1 keep 1/l in Q8.23 and l in Q0.31.
         _in_range("lever_arm_m", self.lever_arm_m, 1 / 64, 0.999, "[m]")
+        _in_range("heave_slack_n", self.heave_slack_n, 0.0, 0.5, "[N]")
+        if not isinstance(self.heave_over_surge, bool):
+            raise ParameterError("heave_over_surge", self.heave_over_surge, "True or False")
 
     @property
     def tan_limit(self) -> float:
@@ -189,23 +199,26 @@ def _surge_for_heave(p: AllocParams, s1: float, mu: float, v: float) -> tuple[fl
     bs = _breakpoints(s1, mu, hc)
     hs = [_capacity(p, b, mu) for b in bs]
     hmax = max(hs)
-    if v >= hmax:  # heave saturates: keep the largest surge that reaches the best capacity
-        # (H has flat pieces: rounding must not pick the wrong end of one)
+    target = min(v, hmax) - p.heave_slack_n  # heave may fall short by the slack, not more
+    if hs[0] >= target:  # within the slack at the commanded surge: surge is kept
+        return s1, hs[0]
+    if target >= hmax - FLOAT_TIE_N:  # (slack 0) keep the largest surge reaching the best
+        # capacity; H has flat pieces: rounding must not pick the wrong end of one
         k = next(i for i in range(len(bs)) if hs[i] >= hmax - FLOAT_TIE_N)
         return bs[k], hs[k]
-    k = next(i for i in range(1, len(bs)) if hs[i] >= v - FLOAT_TIE_N)
-    lo, hi = bs[k], bs[k - 1]  # H(lo) ≥ v > H(hi)
+    k = next(i for i in range(1, len(bs)) if hs[i] >= target - FLOAT_TIE_N)
+    lo, hi = bs[k], bs[k - 1]  # H(lo) ≥ target > H(hi)
     mid = 0.5 * (lo + hi)
     if abs(mu - mid) < 4 * hc and mu + mid < 4 * hc:  # affine piece: interpolation is exact
-        s = lo + (hs[k] - v) * (hi - lo) / (hs[k] - hs[k - 1])
-        return min(max(s, lo), hi), v
+        s = lo + (hs[k] - target) * (hi - lo) / (hs[k] - hs[k - 1])
+        return min(max(s, lo), hi), target
     for _ in range(FLOAT_BISECT_STEPS):  # monotone piece with a circle-limited pair
         mid = 0.5 * (lo + hi)
-        if _capacity(p, mid, mu) >= v:
+        if _capacity(p, mid, mu) >= target:
             lo = mid
         else:
             hi = mid
-    return lo, v
+    return lo, target
 
 
 def _pair(p: AllocParams, a: float, vp: float) -> tuple[float, float, float, float]:
@@ -250,13 +263,17 @@ def allocate(
     mu, s1 = abs(m), abs(u1)
     v_abs = abs(v_cmd)
     sat_heave = False
-    if v_abs <= _capacity(p, s1, mu) + FLOAT_TIE_N:  # a rounding shortfall is a tie
+    cap1 = _capacity(p, s1, mu)
+    if v_abs <= cap1 + FLOAT_TIE_N:  # a rounding shortfall is a tie
         u, v = u1, v_cmd
-    else:  # stage 3: heave before surge
+    elif p.heave_over_surge:  # stage 3: heave before surge
         s, v_ok = _surge_for_heave(p, s1, mu, v_abs)
         sat_heave = v_ok < v_abs
         u = math.copysign(s, u1)
         v = math.copysign(v_ok, v_cmd)
+    else:  # stage 3, the alternative: surge kept, heave clamped to what is left
+        u, v = u1, math.copysign(cap1, v_cmd)
+        sat_heave = True
     a12 = 0.5 * (m - u)  # h1 - h2
     a34 = 0.5 * (m + u)  # h3 - h4
     cap12 = pair_heave_capacity(p, a12)
@@ -346,6 +363,8 @@ class AllocParamsQ:
     inv_l: int  # Q8.23 [1/m] 1/l
     l_q31: int  # Q0.31 [m] l
     gamma_max: int  # Q9.22 [rad] γmax
+    heave_over_surge: bool  # stage 3 order (see AllocParams)
+    heave_slack: int  # Q8.23 [N] heave shortfall accepted before surge is given up
 
 
 def quantize_params(
@@ -377,6 +396,8 @@ def quantize_params(
         inv_l=round(one / p.lever_arm_m),
         l_q31=round(p.lever_arm_m * (1 << 31)),
         gamma_max=round(p.ankle_limit_rad * (1 << GAMMA_FRAC_BITS)),
+        heave_over_surge=p.heave_over_surge,
+        heave_slack=round(p.heave_slack_n * one),
     )
 
 
@@ -434,23 +455,26 @@ def _surge_for_heave_q(q: AllocParamsQ, s1: int, mu: int, v: int) -> tuple[int, 
     bs = sorted({s1, 0} | {c for c in cands if 0 < c < s1}, reverse=True)  # C: ≤ 9, insertion
     hs = [_capacity_q(q, b, mu) for b in bs]
     hmax = max(hs)
-    if v >= hmax:
+    target = min(v, hmax) - q.heave_slack
+    if hs[0] >= target:
+        return s1, hs[0]
+    if target >= hmax - Q_TIE_LSB:
         k = next(i for i in range(len(bs)) if hs[i] >= hmax - Q_TIE_LSB)
         return bs[k], hs[k]
-    k = next(i for i in range(1, len(bs)) if hs[i] >= v - Q_TIE_LSB)
+    k = next(i for i in range(1, len(bs)) if hs[i] >= target - Q_TIE_LSB)
     lo, hi = bs[k], bs[k - 1]
     mid = (lo + hi) >> 1
     if abs(mu - mid) < hc4 and mu + mid < hc4:  # affine: interpolate, floor toward lo
-        return lo + max(hs[k] - v, 0) * (hi - lo) // (hs[k] - hs[k - 1]), v
+        return lo + max(hs[k] - target, 0) * (hi - lo) // (hs[k] - hs[k - 1]), target
     for _ in range(Q_BISECT_STEPS):  # C: for (i = 0; i < 27 && hi - lo > 1; i++)
         if hi - lo <= 1:
             break
         mid = (lo + hi) >> 1
-        if _capacity_q(q, mid, mu) >= v:
+        if _capacity_q(q, mid, mu) >= target:
             lo = mid
         else:
             hi = mid
-    return lo, v
+    return lo, target
 
 
 def _pair_q(q: AllocParamsQ, a: int, vp: int) -> tuple[int, int, int, int, int]:
@@ -519,13 +543,17 @@ def allocate_q(
     mu, s1 = abs(m), abs(u1)
     v_abs = abs(v_cmd)
     sat_heave = False
-    if v_abs <= _capacity_q(q, s1, mu) + Q_TIE_LSB:  # a rounding shortfall is a tie
+    cap1 = _capacity_q(q, s1, mu)
+    if v_abs <= cap1 + Q_TIE_LSB:  # a rounding shortfall is a tie
         u, v = u1, v_cmd
-    else:  # stage 3: heave before surge
+    elif q.heave_over_surge:  # stage 3: heave before surge
         s, v_ok = _surge_for_heave_q(q, s1, mu, v_abs)
         sat_heave = v_ok < v_abs
         u = s if u1 >= 0 else -s
         v = v_ok if v_cmd >= 0 else -v_ok
+    else:  # stage 3, the alternative: surge kept, heave clamped to what is left
+        u, v = u1, (cap1 if v_cmd >= 0 else -cap1)
+        sat_heave = True
     a12 = _half_q(m - u)
     a34 = _half_q(m + u)
     cap12 = _pair_cap_q(q, a12)

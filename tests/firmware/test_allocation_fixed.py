@@ -177,9 +177,12 @@ def test_counters_increment_per_saturated_signal() -> None:
     allocate_q(Q, to_q(0.5, FF), to_q(-1.0, FF), to_q(0.1, MF), counters=c, index=base)
     assert c == [0] * 5  # feasible: nothing counted
     allocate_q(Q, to_q(1.0, FF), to_q(-1.5, FF), 0, counters=c, index=base)
-    assert c[base + SAT_SURGE] == 1 and c[base + SAT_HEAVE] == 0 and c[base + SAT_YAW] == 0
+    # surge given up, heave 1.45 N: short of 1.5 N by the 0.05 N slack
+    assert c[base + SAT_SURGE] == 1 and c[base + SAT_HEAVE] == 1 and c[base + SAT_YAW] == 0
     allocate_q(Q, to_q(1.0, FF), to_q(-1.0, FF), to_q(0.49, MF), counters=c, index=base)
-    assert [c[base + i] for i in (SAT_SURGE, SAT_HEAVE, SAT_YAW)] == [2, 1, 1]
+    assert [c[base + i] for i in (SAT_SURGE, SAT_HEAVE, SAT_YAW)] == [2, 2, 1]
+    allocate_q(Q, to_q(3.0, FF), to_q(1.73, FF), 0, counters=c, index=base)  # H(3) = 1.732
+    assert [c[base + i] for i in (SAT_SURGE, SAT_HEAVE, SAT_YAW)] == [2, 2, 1]
     assert c[:base] == [0, 0]
     with pytest.raises(QFormatError):
         allocate_q(Q, to_q(4.0, FF), 0, 0, counters=c, index=len(c) - 1)  # no room for 3
@@ -209,3 +212,13 @@ def test_formats_follow_the_control_law_and_can_be_changed() -> None:
     for bad in (15, 31, 23.0):
         with pytest.raises(ParameterError, match="force_frac_bits"):
             quantize_params(P, force_frac_bits=bad)  # type: ignore[arg-type]
+
+
+def test_surge_first_alternative_in_fixed_point() -> None:
+    q = quantize_params(AllocParams(heave_over_surge=False))
+    c = new_sat_counters(N_SAT_COUNTERS)
+    a = allocate_q(q, to_q(1.0, FF), to_q(-1.5, FF), 0, counters=c)
+    f = allocate(1.0, -1.5, 0.0, AllocParams(heave_over_surge=False))
+    assert a.tau_u_q == to_q(1.0, FF) and not a.sat_surge and a.sat_heave
+    assert from_q(a.tau_w_q, FF) == pytest.approx(f.achieved.tau_w, abs=4 * LSB)
+    assert c == [0, 1, 0]
