@@ -30,8 +30,8 @@ import numpy as np
 from firmware_py.errors import ParameterError
 from firmware_py.reference.controller import ControllerState, ControlOutput
 from firmware_py.reference.leso import LesoState
-from firmware_py.reference.params import ControllerParams, LesoChannel, TdParams
-from firmware_py.reference.td import TdState
+from firmware_py.reference.params import ControllerKind, ControllerParams, LesoChannel, TdParams
+from firmware_py.reference.td import TdState, fhan
 from firmware_py.signals import Measurement, Reference, Wrench
 from firmware_py.stm32.control_q import (
     ControlOutputQ,
@@ -60,7 +60,7 @@ from firmware_py.stm32.qformats import (
     VEL_FRAC,
     Sat,
 )
-from firmware_py.stm32.qmath import INT32_MAX, INT32_MIN, count_event, wrap32
+from firmware_py.stm32.qmath import INT32_MAX, INT32_MIN, TANH_MAX_ERROR_LSB, count_event, wrap32
 from firmware_py.stm32.td_q import TdParamsQ, TdStateQ
 from firmware_py.tick import TickResult
 
@@ -642,3 +642,257 @@ def _with_sat(s: ControlStateQ, sat: tuple[int, ...]) -> ControlStateQ:
         r_d_prev=s.r_d_prev,
         sat=sat,
     )
+
+
+# --------------------------------------------------------------------------------------
+# Derived error bounds against the float golden model (docs/fixed_point.md)
+# --------------------------------------------------------------------------------------
+
+SIN_COS_ERROR = 8 * 2.0**-31  # [-] |sin_cos_rad_q − sin, cos| for |θ| ≤ π (≤ 6.7 LSB)
+FLOAT_SLACK = 1e-12  # [unit] the float64 model's own rounding, far below any LSB here
+
+
+@dataclass(frozen=True, slots=True)
+class Err:
+    """A value of the float model and a bound on |fixed − float| for it."""
+
+    v: float  # the exact (float model) value
+    e: float  # bound on the fixed-point error
+
+    @property
+    def mag(self) -> float:
+        """Bound on the magnitude of the fixed-point value: |v| + e."""
+        return abs(self.v) + self.e
+
+
+def _exact(v: float) -> Err:
+    return Err(v, 0.0)
+
+
+def _mul(a: Err, b: Err, lsb: float) -> Err:
+    """Product rounded to ``lsb`` (0: exact): |a|δb + |b|δa + δaδb + lsb/2."""
+    return Err(a.v * b.v, abs(a.v) * b.e + abs(b.v) * a.e + a.e * b.e + 0.5 * lsb)
+
+
+_LSB_P = 2.0**-POS_FRAC
+_LSB_A = 2.0**-ANGLE_FRAC
+_LSB_V = 2.0**-VEL_FRAC
+_LSB_D = 2.0**-DOT_FRAC
+_LSB_F = 2.0**-FORCE_FRAC
+_LSB_M = 2.0**-MOMENT_FRAC
+
+
+def _wrap(a: float) -> float:
+    w = math.remainder(a, 2.0 * math.pi)
+    return math.pi if w == -math.pi else w
+
+
+class ErrorModel:
+    """Bounds on |fixed − float| of one tick, from the Q formats of the law.
+
+    Every rounding adds half an LSB of its result; a constant c stored as ĉ adds
+    |x|·|ĉ − c| to a term c·x; a product adds |a|δb + |b|δa + δaδb; sin/cos add
+    :data:`SIN_COS_ERROR`, tanh ``TANH_MAX_ERROR_LSB`` (both 1-Lipschitz); fhan its
+    arithmetic bound (:meth:`fhan_arith`) plus its Lipschitz constants 1/h0² (x1) and
+    2/h0 (x2); clamps are 1-Lipschitz. Valid while no int32 format clamps (the
+    saturation counters stay 0) and away from θ_e = ±π, where the law is discontinuous.
+    """
+
+    def __init__(self, p: ControllerParams | None = None) -> None:
+        self.p = p if p is not None else ControllerParams()
+        self.q = params_q(self.p)
+        self.const: dict[str, list[ConstantEntry]] = {}
+        for entry in constants_table(self.p):
+            self.const.setdefault(entry.equation, []).append(entry)
+
+    # --- building blocks ---------------------------------------------------------
+
+    def _lin(self, equation: str, base: Err | None, xs: list[Err], lsb: float) -> Err:
+        """One accumulator: exact int64 sum of constant × signal, rounded once."""
+        entries = self.const[equation]
+        v = 0.0 if base is None else base.v
+        e = 0.5 * lsb + (0.0 if base is None else base.e)
+        for entry, x in zip(entries, xs, strict=True):
+            c = float(entry.value)
+            v += c * x.v
+            e += abs(c) * x.e + x.mag * entry.abs_error
+        return Err(v, e)
+
+    def _td_const(self, name: str) -> dict[str, ConstantEntry]:
+        return {c.term: c for c in self.const[f"Eq. 38 TD {name}"]}
+
+    def fhan_arith(self, name: str, ax1: float, ax2: float) -> float:
+        """Bound on |fhan_q − fhan| at the same inputs, |x1| ≤ ax1, |x2| ≤ ax2 (TD ``name``).
+
+        y = x1 + h0 x2 carries ε_y = LSB_V/2 + |x2| δh0. Inner branch: a = x2 + y/h0 adds
+        LSB_D/2 + |y| δ(1/h0) + ε_y/h0. Outer branch: the root of d² + 8R|y| ≥ 9d² moves
+        by ≤ δ(inside)/(3d), plus < 1 LSB for the floor; halving adds LSB_D/2. The branch
+        thresholds d0 and d are rounded: near them the two formulas (which agree at the
+        threshold) differ by ≤ δd0/h0 + 2 LSB_D. Then fhan = −a/h0 multiplies by 1/h0.
+        """
+        tp = self.p.td_u if name == "u_d" else self.p.td_r
+        c = self._td_const(name)
+        R, h0 = tp.R, tp.h0
+        d = R * h0
+        inv = 1.0 / h0
+        d_h0, d_inv = c["h0"].abs_error, c["1/h0"].abs_error
+        d_d, d_d0 = c["d = R h0"].abs_error, c["d0 = h0 d"].abs_error
+        d_r8, d_r = c["8R"].abs_error, c["R"].abs_error
+        eps_y = 0.5 * _LSB_V + ax2 * d_h0
+        ay = ax1 + h0 * ax2 + eps_y
+        a_in = 0.5 * _LSB_D + ay * d_inv + inv * eps_y
+        inside = 2.0 * d * d_d + d_d * d_d + 8.0 * R * eps_y + ay * d_r8
+        a_out = 0.5 * (inside / (3.0 * d) + _LSB_D + d_d) + 0.5 * _LSB_D
+        eps_a = max(a_in, a_out) + inv * d_d0 + 2.0 * _LSB_D
+        return inv * eps_a + (d + eps_a) * d_inv + inv * d_d + d_r + 0.5 * _LSB_D
+
+    def td_bound(self, name: str, st: TdState, v: Err, first: bool) -> tuple[Err, Err]:
+        """TD_name over one tick from state ``st`` (or its start-up) with input ``v``."""
+        tp = self.p.td_u if name == "u_d" else self.p.td_r
+        d_h = self._td_const(name)["h"].abs_error
+        L1, L2 = 1.0 / (tp.h0 * tp.h0), 2.0 / tp.h0  # Lipschitz constants of fhan
+        v1 = Err(v.v, v.e) if first else _exact(st.v1)
+        v2 = _exact(0.0) if first else _exact(st.v2)
+        h = tp.h
+        for _ in range(tp.steps_per_tick):
+            x1 = Err(v1.v - v.v, v1.e + v.e)
+            fh_v = fhan(x1.v, v2.v, tp.R, tp.h0)
+            fh_e = L1 * x1.e + L2 * v2.e + self.fhan_arith(name, x1.mag, v2.mag)
+            fh = Err(fh_v, fh_e)
+            v1, v2 = (
+                Err(v1.v + h * v2.v, v1.e + h * v2.e + v2.mag * d_h + 0.5 * _LSB_V),
+                Err(v2.v + h * fh.v, v2.e + h * fh.e + fh.mag * d_h + 0.5 * _LSB_D),
+            )
+        return v1, v2
+
+    def _diff(self, now: Err, prev: float) -> Err:
+        entry = self.const["backward difference"][0]
+        inv_t = float(entry.value)
+        e = inv_t * now.e + (now.mag + abs(prev)) * entry.abs_error + 0.5 * _LSB_D
+        return Err((now.v - prev) * inv_t, e)
+
+    # --- the tick ------------------------------------------------------------------
+
+    def tau_bound(self, s: ControllerState, m: Measurement, ref: Reference) -> Wrench:
+        """Bound on |τ_fixed − τ_float| (saturated command) of one control step.
+
+        Both implementations start from the same state and inputs: ``s``, ``m`` and ``ref``
+        hold values that the Q formats represent exactly (e.g. from
+        :func:`state_from_q`, :func:`measurement_from_q`, :func:`reference_from_q`).
+        """
+        p = self.p
+        kind = p.kind
+        sc = SIN_COS_ERROR
+        tanh_err = TANH_MAX_ERROR_LSB * 2.0**-31
+        if s.started:
+            theta = Err(s.theta + _wrap(m.yaw - s.yaw_raw_prev), _LSB_A)  # 2·PI_Q ≠ 2π
+        else:
+            theta = _exact(m.yaw)
+        dx, dy = ref.x - m.x, ref.y - m.y
+        c, sn = math.cos(m.yaw), math.sin(m.yaw)
+        e_xy = (abs(dx) + abs(dy)) * sc + 0.5 * _LSB_P
+        x_e = Err(c * dx + sn * dy, e_xy)  # Eq. 15
+        y_e = Err(-sn * dx + c * dy, e_xy)
+        z_e = _exact(ref.z - m.z)
+        th_e = Err(_wrap(ref.theta - theta.v), theta.e + _LSB_A)
+        s_h = Err(math.sin(0.5 * th_e.v), 0.5 * th_e.e + sc)
+        c_h = Err(math.cos(0.5 * th_e.v), 0.5 * th_e.e + sc)
+        s_e = Err(math.sin(th_e.v), th_e.e + sc)
+        c_e = Err(math.cos(th_e.v), th_e.e + sc)
+        u_ref = _exact(ref.u)
+
+        cuy = _mul(_mul(c_h, u_ref, _LSB_V), y_e, _LSB_V)
+        r_d = self._lin("Eq. 24b r_d", _exact(ref.r), [cuy, s_h], _LSB_V)  # Eq. 24b
+
+        y_e_dot_v = -r_d.v * x_e.v + ref.u * s_e.v
+        y_e_dot_e = (
+            0.5 * 2.0**-49
+            + abs(ref.u) * s_e.e
+            + abs(r_d.v) * x_e.e
+            + abs(x_e.v) * r_d.e
+            + r_d.e * x_e.e
+            + 0.5 * _LSB_V
+        )
+        y_e_dot = Err(y_e_dot_v, y_e_dot_e)
+
+        first = not s.started
+        if kind is ControllerKind.TDS_LESO_BSC:
+            _, r_d_dot = self.td_bound("r_d", s.td_r, r_d, first)
+        elif kind is ControllerKind.LESO_BSC:
+            th_e_dot = Err(ref.r - r_d.v, r_d.e)  # Eq. 28
+            t0 = _mul(_mul(c_h, y_e_dot, _LSB_V), u_ref, _LSB_D)
+            t1 = _mul(_mul(c_h, y_e, _LSB_P), _exact(ref.u_dot), _LSB_D)
+            t2 = _mul(_mul(_mul(s_h, u_ref, _LSB_V), th_e_dot, _LSB_D), y_e, _LSB_D)
+            t3 = _mul(c_h, th_e_dot, _LSB_V)
+            r_d_dot = self._lin("Eq. 26 r_d_dot", _exact(ref.r_dot), [t0, t1, t2, t3], _LSB_D)
+        else:
+            r_d_dot = _exact(0.0) if first else self._diff(r_d, s.r_d_prev)
+
+        th = Err(math.tanh(r_d.v), r_d.e + tanh_err)
+        x_bar = self._lin("Eq. 17 x_bar", x_e, [_mul(th, y_e, _LSB_P)], _LSB_P)  # Eq. 17
+        th2 = _mul(th, th, 2.0**-30)
+        one_m = Err(1.0 - th2.v, th2.e)
+        t1 = _mul(_mul(one_m, r_d_dot, _LSB_D), y_e, _LSB_V)
+        t2 = _mul(th, y_e_dot, _LSB_V)
+        base = _mul(u_ref, c_e, _LSB_V)
+        u_d = self._lin("Eq. 24a u_d", base, [t1, t2, x_bar], _LSB_V)  # Eq. 24a
+        if kind is ControllerKind.TDS_LESO_BSC:
+            _, u_d_dot = self.td_bound("u_d", s.td_u, u_d, first)
+        else:
+            u_d_dot = _exact(0.0) if first else self._diff(u_d, s.u_d_prev)
+        w_d = self._lin("Eq. 24c w_d", _exact(ref.w), [z_e], _LSB_V)
+        w = m.w_true if kind is ControllerKind.BSC else (s.leso_w.z2 if s.started else 0.0)
+        w_d_dot = self._lin("w_d_dot", _exact(ref.w_dot), [_exact(ref.w), _exact(w)], _LSB_D)
+
+        if kind is ControllerKind.BSC:
+
+            def sq(v: float) -> Err:
+                return Err(v * abs(v), 0.5 * _LSB_D)
+
+            u, r, ww = m.u_true, m.r_true, m.w_true
+            xs_u = [x_bar, u_d_dot, u_d, _exact(u), sq(u)]
+            xs_r = [s_h, r_d_dot, r_d, _exact(r), sq(r)]
+            xs_w = [z_e, w_d_dot, w_d, _exact(ww), sq(ww)]
+            eqs = ("Eq. 34a tau_u", "Eq. 34b tau_r", "Eq. 34c tau_w")
+        else:
+            lu, lr, lw = (s.leso_u, s.leso_r, s.leso_w) if s.started else (None, None, None)
+            z2u, z3u = (lu.z2, lu.z3) if lu else (0.0, 0.0)
+            z2r, z3r = (lr.z2, lr.z3) if lr else (0.0, 0.0)
+            z2w, z3w = (lw.z2, lw.z3) if lw else (0.0, 0.0)
+            xs_u = [x_bar, u_d_dot, u_d, _exact(z2u), _exact(z3u)]
+            xs_r = [s_h, r_d_dot, r_d, _exact(z2r), _exact(z3r)]
+            xs_w = [z_e, w_d_dot, w_d, _exact(z2w), _exact(z3w)]
+            eqs = ("Eq. 46a tau_u", "Eq. 46b tau_r", "Eq. 46c tau_w")
+        tu = self._lin(eqs[0], None, xs_u, _LSB_F)
+        tr = self._lin(eqs[1], None, xs_r, _LSB_M)
+        tw = self._lin(eqs[2], None, xs_w, _LSB_F)
+        # the actuator clamp is 1-Lipschitz: the error does not grow
+        return Wrench(tu.e + FLOAT_SLACK, tw.e + FLOAT_SLACK, tr.e + FLOAT_SLACK)
+
+    def leso_bound(
+        self, channel: str, st: LesoState, y: float, tau: float
+    ) -> tuple[float, float, float]:
+        """Bound on |z(k+1)_fixed − z(k+1)_float| of one LESO step from the same state.
+
+        ``channel`` is "surge", "yaw" or "heave". The innovation is exact (wrap-around
+        for surge; for yaw a wrap with 2·PI_Q ≠ 2π adds 1 LSB when |z1 − y| > π).
+        """
+        ch = {"surge": self.p.leso_u, "yaw": self.p.leso_r, "heave": self.p.leso_w}[channel]
+        y_lsb = _LSB_A if channel == "yaw" else _LSB_P
+        e = st.z1 - y
+        e_err = 0.0
+        if channel == "yaw" and abs(e) > math.pi - 1e-9:
+            e, e_err = _wrap(e), _LSB_A
+        c1, c2, c3 = (self.const[f"Eq. 44 {channel} z{i}"] for i in (1, 2, 3))
+        tb1, tb2, tb3 = ch.T * ch.beta1, ch.T * ch.beta2, ch.T * ch.beta3
+        ae = abs(e) + e_err
+        z1 = 0.5 * y_lsb + abs(st.z2) * c1[0].abs_error + ae * c1[1].abs_error + tb1 * e_err
+        z2 = (
+            0.5 * _LSB_V
+            + abs(st.z3) * c2[0].abs_error
+            + ae * c2[1].abs_error
+            + abs(tau) * c2[2].abs_error
+            + tb2 * e_err
+        )
+        z3 = 0.5 * _LSB_D + ae * c3[0].abs_error + tb3 * e_err
+        return z1 + FLOAT_SLACK, z2 + FLOAT_SLACK, z3 + FLOAT_SLACK

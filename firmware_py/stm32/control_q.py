@@ -63,8 +63,8 @@ _SH_VEL_POS_TO_VEL = POS_FRAC  # Q26 · Q23 = Q49 → Q26
 _SH_DOT_POS_TO_VEL = DOT_FRAC + POS_FRAC - VEL_FRAC  # Q21 · Q23 = Q44 → Q26: 18
 _SH_DOT_POS_TO_DOT = POS_FRAC  # Q21 · Q23 = Q44 → Q21
 _SH_VEL_TRIG_TO_49 = VEL_FRAC + TRIG_FRAC - VEL_FRAC - POS_FRAC  # Q57 → Q49: 8
-_SH_VEL_VEL_TO_DOT = 2 * VEL_FRAC - DOT_FRAC  # Q26 · Q26 = Q52 → Q21: 31
-_SH_TH2_TO_Q30 = 2 * TRIG_FRAC - ONE_MINUS_FRAC  # tanh² Q62 → Q30: 32
+_SH_VEL_VEL_TO_DOT = VEL_FRAC + VEL_FRAC - DOT_FRAC  # Q26 · Q26 = Q52 → Q21: 31
+_SH_TH2_TO_Q30 = TRIG_FRAC + TRIG_FRAC - ONE_MINUS_FRAC  # tanh² Q62 → Q30: 32
 
 
 @dataclass(frozen=True, slots=True)
@@ -147,7 +147,7 @@ class ReferenceQ:
 
 
 def _zero_counters() -> tuple[int, ...]:
-    return (0,) * N_SAT
+    return tuple(0 for _ in range(N_SAT))
 
 
 @dataclass(frozen=True, slots=True)
@@ -219,20 +219,6 @@ def _sat(x: int, counters: list[int], index: int) -> int:
     return sat_clamp(x, INT32_MIN, INT32_MAX, counters, index)
 
 
-def sin_cos_q(theta_q: int, frac: int) -> tuple[int, int]:
-    """(sin θ, cos θ) in Q0.31 for an angle θ in (−π, π] with ``frac`` fraction bits.
-
-    Evaluated on |θ| with sin's sign restored (sin is odd, cos even): CMSIS-DSP's
-    arm_sin_cos_q31 returns cos wrong by up to 3.6e-3 within ±0.7° of −90° (its cos slope
-    −sin(−90°) = +1 overflows), an error that would reach θ_e at the raster's corners.
-    On [0, π] its error is ≤ 8 LSB (3.7e-9).
-    """
-    if theta_q < 0:
-        s, c = sin_cos_rad_q(-theta_q, frac)
-        return -s, c
-    return sin_cos_rad_q(theta_q, frac)
-
-
 def _measure(s: ControlStateQ, m: MeasurementQ, cnt: list[int]) -> tuple[int, int]:
     """Continuous yaw (Q9.22) and modular arc length (Q8.23) after this measurement."""
     if not s.started:
@@ -240,7 +226,7 @@ def _measure(s: ControlStateQ, m: MeasurementQ, cnt: list[int]) -> tuple[int, in
     d = wrap_pi_q(m.yaw - s.yaw_raw_prev, ANGLE_FRAC)  # |Δyaw| < π per tick
     theta = _sat(s.theta + d, cnt, Sat.THETA)
     # θ̄ = yaw_prev + d/2 ≡ (θ + θ_prev)/2 mod 2π: 2θ̄ in Q9.22 is θ̄ in Q8.23, wrapped.
-    sm, cm = sin_cos_q(wrap_pi_q((s.yaw_raw_prev << 1) + d, MID_ANGLE_FRAC), MID_ANGLE_FRAC)
+    sm, cm = sin_cos_rad_q(wrap_pi_q((s.yaw_raw_prev << 1) + d, MID_ANGLE_FRAC), MID_ANGLE_FRAC)
     dx = _sat(m.x - s.x_prev, cnt, Sat.ARC)
     dy = _sat(m.y - s.y_prev, cnt, Sat.ARC)
     ds = _sat_round(q_mac(q_mac(0, cm, dx), sm, dy), _SH_POS_TRIG, cnt, Sat.ARC)  # Eq. 45
@@ -259,15 +245,15 @@ def control_step_q(
         lu, lr, lw = leso_init_q(arc), leso_init_q(theta), leso_init_q(m.z)
 
     # Eq. 15 with the corrected 4×4 T(θ); the IMU yaw ≡ θ (mod 2π) carries the trig.
-    st, ct = sin_cos_q(m.yaw, ANGLE_FRAC)
+    st, ct = sin_cos_rad_q(m.yaw, ANGLE_FRAC)
     dx = _sat(ref.x - m.x, cnt, Sat.X_E)
     dy = _sat(ref.y - m.y, cnt, Sat.X_E)
     x_e = _sat_round(q_mac(q_mac(0, ct, dx), st, dy), _SH_POS_TRIG, cnt, Sat.X_E)
     y_e = _sat_round(q_mac(0, ct, dy) - q_mac(0, st, dx), _SH_POS_TRIG, cnt, Sat.Y_E)
     z_e = _sat(ref.z - m.z, cnt, Sat.Z_E)
     theta_e = wrap_pi_q(ref.theta - theta, ANGLE_FRAC)  # short way round, (−π, π]
-    s_h, c_h = sin_cos_q(theta_e, HALF_ANGLE_FRAC)  # sin, cos of θ_e/2
-    s_e, c_e = sin_cos_q(theta_e, ANGLE_FRAC)
+    s_h, c_h = sin_cos_rad_q(theta_e, HALF_ANGLE_FRAC)  # sin, cos of θ_e/2
+    s_e, c_e = sin_cos_rad_q(theta_e, ANGLE_FRAC)
 
     # Eq. 24b: r_d = r_ref + 2 k3 cos(θe/2) u_ref y_e + k4 sin(θe/2)
     L = p.r_d

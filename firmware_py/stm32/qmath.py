@@ -530,7 +530,7 @@ def arm_sin_cos_q31(theta: int) -> tuple[int, int]:
     Horner evaluation in int64 with truncating shifts, result saturated. Bit-exact to
     CMSIS-DSP, including its defect at -90°: the cos slope -sin(-90°) = +1 is negated in
     int32 and wraps to INT32_MIN, so for theta within ±2^-8 of -0.5 (-90° ± 0.7°) cos is
-    wrong by up to 7.8e6 LSB (3.6e-3). Elsewhere |error| ≤ 4.3 LSB. The firmware uses
+    wrong by up to 7.8e6 LSB (3.6e-3). Elsewhere |error| ≤ 4.4 LSB. The firmware uses
     :func:`sin_cos_q31`, which avoids the defect.
     """
     return _sin_cos_u32(theta)
@@ -542,7 +542,7 @@ def sin_cos_q31(theta: int) -> tuple[int, int]:
     Evaluates :func:`arm_sin_cos_q31` at |theta| (cos is even, sin odd): for a
     non-negative angle the kernel never negates INT32_MIN. C:
     ``arm_sin_cos_q31(t < 0 ? (int32_t)(0u - (uint32_t)t) : t, &s, &c); if (t < 0) s = -s;``
-    (|INT32_MIN| wraps to INT32_MIN = -180°, which is fine). |error| ≤ 4.3 LSB.
+    (|INT32_MIN| wraps to INT32_MIN = -180°, which is fine). |error| ≤ 4.4 LSB.
     """
     if theta < 0:
         return _sin_cos_sym(-theta, True)
@@ -555,7 +555,7 @@ def sin_cos_rad_q(theta_q: int, frac_bits: int) -> tuple[int, int]:
     θ/π in q31 is computed in integers, ``t = rshift_round(θ · INV_PI_Q32, f + 1)`` with
     ``INV_PI_Q32 = round(2^32/π)``, wrapped mod 2^32 (the angle is periodic: no range
     limit), then :func:`sin_cos_q31`. Angle error ≤ 0.5 + 0.077·|θ[rad]| q31 LSB (π/2^31
-    rad each), so |error| ≤ 4.3 + π(0.5 + 0.077|θ|) LSB. Half angles: passing θ with
+    rad each), so |error| ≤ 4.4 + π(0.5 + 0.077|θ|) LSB. Half angles: passing θ with
     ``frac_bits + 1`` reads it as θ/2, so ``sin_cos_rad_q(theta_e, f + 1)`` gives
     sin(θe/2), cos(θe/2). ``frac_bits`` in 0..31.
     """

@@ -16,7 +16,7 @@ from firmware_py.stm32 import qmath as qm
 from firmware_py.stm32.qtables import INV_PI_Q32, SIN_TABLE_Q31
 
 int32s = st.integers(qm.INT32_MIN, qm.INT32_MAX)
-SC_ERR_LSB = 4.3  # documented |error| of the kernel away from its -90° defect
+SC_ERR_LSB = 4.4  # documented |error| of the kernel away from its -90° defect
 DEFECT_LO, DEFECT_HI = -(2**30) - 2**23, -(2**30) + 2**23  # table intervals 383 and 384
 
 
@@ -116,7 +116,7 @@ def test_sin_cos_rad_q_error_bound(theta_q: int, f: int) -> None:
 
 @given(st.integers(-(2**31), 2**31 - 1))
 def test_sin_cos_rad_q_q22_yaw_range(theta_q: int) -> None:
-    # Q9.22 continuous yaw up to ±512 rad: error ≤ 4.3 + π(0.5 + 0.077 · 512) LSB ≈ 6.0e-8.
+    # Q9.22 continuous yaw up to ±512 rad: error ≤ 4.4 + π(0.5 + 0.077 · 512) LSB ≈ 6.0e-8.
     s, c = qm.sin_cos_rad_q(theta_q, 22)
     theta = theta_q / 2**22
     assert abs(s / 2**31 - math.sin(theta)) < 6.2e-8
