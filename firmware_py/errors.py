@@ -30,3 +30,7 @@ class QFormatError(ParameterError):
     behaviour in C (a shift count out of range, a Q format with too many fraction bits,
     a counter index outside the counter array). Arithmetic on valid operands never raises.
     """
+
+
+class VectorFormatError(FirmwareError, ValueError):
+    """A golden-vector file set is malformed: wrong header, checksum or parameters."""
