@@ -95,6 +95,11 @@ def _g(x: float) -> str:
     return f"{x:g}"
 
 
+def _exact(x: float) -> str:
+    """Shortest text that reads back as the same float (scales like 2⁻¹² stay exact)."""
+    return str(int(x)) if float(x).is_integer() else repr(float(x))
+
+
 def _mavlink_section() -> list[str]:
     L: list[str] = []
     default = {(e.direction, e.key): e for e in bd.schedule(bd.DEFAULT_PROFILE)}
@@ -339,9 +344,9 @@ def _can_section() -> list[str]:
                     s.name,
                     f"{s.start}\\|{s.length}",
                     ("int" if s.signed else "uint"),
-                    _g(s.scale),
+                    _exact(s.scale),
                     s.unit,
-                    f"{_g(s.minimum)}..{_g(s.maximum)}",
+                    f"{_exact(s.minimum)}..{_exact(s.maximum)}",
                     f"{s.raw_min}..{s.raw_max}",
                     s.comment,
                 ]
