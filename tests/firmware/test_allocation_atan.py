@@ -6,6 +6,7 @@ import itertools
 import math
 
 import numpy as np
+import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -47,3 +48,15 @@ def test_monotone_on_the_ankle_range() -> None:
     top = round(math.tan(math.pi / 6) * 2**31)
     ys = [atan_q31(x) for x in range(0, top, 4096)]
     assert all(b >= a for a, b in itertools.pairwise(ys))
+
+
+def test_agrees_with_cmsis_dsp_arm_atan2_q31() -> None:
+    # CMSIS-DSP's arm_atan2_q31(y, x) (Q2.29 radians, 3.1 LSB = 5.8e-9 rad from atan here)
+    # is the kernel a C build could call instead: on tan γ ∈ [0, 1) both agree to the sum
+    # of their error bounds.
+    cmsisdsp = pytest.importorskip("cmsisdsp")
+    one = np.int32(INT32_MAX)
+    for x in np.linspace(0, INT32_MAX, 4001).astype(np.int64).tolist():
+        ref = int(cmsisdsp.arm_atan2_q31(np.int32(x), one)[1]) * 4  # Q2.29 → Q0.31
+        # the reference computes atan(x / (1 - 2^-31)): ≤ 1 q31 LSB from atan(x)
+        assert abs(atan_q31(x) - ref) <= ATAN_MAX_ERROR_LSB + 4 * 3.2 + 1

@@ -154,11 +154,13 @@ def test_non_finite_input_is_refused(args: tuple[float, float, float], name: str
         ({"ankle_limit_rad": math.pi / 3}, "ankle_limit_rad"),
         ({"lever_arm_m": 1.5}, "lever_arm_m"),
         ({"lever_arm_m": math.nan}, "lever_arm_m"),
+        ({"heave_slack_n": -0.01}, "heave_slack_n"),
+        ({"heave_over_surge": 1}, "heave_over_surge"),
     ],
 )
-def test_bad_params_are_refused(kwargs: dict[str, float], name: str) -> None:
+def test_bad_params_are_refused(kwargs: dict[str, object], name: str) -> None:
     with pytest.raises(ParameterError, match=name):
-        AllocParams(**kwargs)
+        AllocParams(**kwargs)  # type: ignore[arg-type]
 
 
 def test_other_geometry_parameters() -> None:
