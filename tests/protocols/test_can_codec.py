@@ -5,7 +5,7 @@ from __future__ import annotations
 import itertools
 
 import cantools
-import crccheck.crc
+import crccheck.crc  # type: ignore[import-untyped]
 import numpy as np
 import pytest
 from hypothesis import given, settings

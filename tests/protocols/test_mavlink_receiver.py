@@ -159,7 +159,7 @@ def test_mavlink1_frames_are_not_part_of_the_link() -> None:
     ],
 )
 def test_bad_reference_values(field: str, value: float, kind: str) -> None:
-    rec = replace(_ref(), **{field: value})
+    rec = replace(_ref(), **{field: value})  # type: ignore[arg-type]
     got, rx, valid = _sandwich(lambda enc: enc.encode(rec, 20_000, validate=False))
     assert got == valid
     _only(rx.counters, **{kind: 1}, seq_lost=0)  # authentic: its sequence number counts

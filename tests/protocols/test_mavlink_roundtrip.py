@@ -311,7 +311,7 @@ def test_leso_disturbance_round_trip(t_us: int, a: float, b: float, c: float) ->
 def test_health_round_trip(
     load: int, rate: int, counts: tuple[int, ...], flags: tuple[bool, ...]
 ) -> None:
-    h = HealthReport(load, rate, *counts, *flags)
+    h = HealthReport(load, rate, *counts, *flags)  # type: ignore[arg-type]
     msg = _roundtrip(sys_status_from_health(h), stm32_encoder(), jetson_receiver())
     assert isinstance(msg, SysStatus)
     assert health_from_sys_status(msg) == h
