@@ -22,10 +22,9 @@ the float golden model.
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import dataclass
 from fractions import Fraction
-
-import numpy as np
 
 from firmware_py.errors import ParameterError
 from firmware_py.reference.controller import ControllerState, ControlOutput
@@ -346,9 +345,19 @@ def constants_table(p: ControllerParams | None = None) -> list[ConstantEntry]:
 # --------------------------------------------------------------------------------------
 
 
+_F32 = struct.Struct("<f")
+
+
 def f32(value: float) -> float:
-    """The IEEE float32 nearest to ``value`` (what a MAVLink float field carries)."""
-    return float(np.float32(value))
+    """The IEEE float32 nearest to ``value`` (what a MAVLink float field carries).
+
+    Round to nearest even, as the C cast ``(float)value``; beyond the float32 range ±inf.
+    """
+    try:
+        out: float = _F32.unpack(_F32.pack(value))[0]
+    except OverflowError:
+        return math.copysign(math.inf, value)
+    return out
 
 
 def edge_q(value: float, frac: int, counters: list[int] | None = None) -> int:
