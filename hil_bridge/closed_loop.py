@@ -20,6 +20,7 @@ from firmware_py.reference.backstepping import Pose, body_errors
 from firmware_py.reference.params import ControllerKind, ControllerParams
 from firmware_py.signals import CONTROL_PERIOD_S, CONTROL_PERIOD_US, Measurement
 from firmware_py.stm32.binding import FixedControlLaw
+from firmware_py.stm32.chain import FixedControlChain
 from firmware_py.tick import FloatFirmware, TickFirmware
 from hil_bridge import metrics
 from hil_bridge.errors import ScenarioError
@@ -125,14 +126,10 @@ FIRMWARES: dict[str, Callable[[Scenario], TickFirmware]] = {"float": _float_firm
 
 
 def _fixed_firmware(scn: Scenario) -> TickFirmware:
-    # The fixed-point STM32 control law; allocation and PWM (actuators = "full") come later.
-    if scn["actuators"] != "ideal":
-        raise ScenarioError(
-            "actuators",
-            scn["actuators"],
-            "'ideal' with firmware = 'fixed' for now (thrust allocation and PWM are not "
-            "wired to the fixed-point law yet)",
-        )
+    """The fixed-point STM32 firmware: the control law alone (ideal actuators) or the whole
+    chain with thrust allocation and PWM (actuators = "full")."""
+    if scn["actuators"] == "full":
+        return FixedControlChain(make_controller_params(scn))
     return FixedControlLaw(make_controller_params(scn))
 
 
@@ -254,7 +251,11 @@ def run(scn: Scenario, progress: ProgressFn | None = None) -> RunResult:
         if progress is not None and (k % report_every == 0 or k == n_ticks - 1):
             progress(k + 1, n_ticks)
     wall = time.perf_counter() - t_wall
-    return RunResult(scn, ts, summarize(scn, ts), wall)
+    summary = summarize(scn, ts)
+    report = getattr(firmware, "allocation_report", None)
+    if report is not None:
+        summary["allocation"] = report(ts.rows)
+    return RunResult(scn, ts, summary, wall)
 
 
 def _measure(sensors: Sensors, t_us: int, s: Any) -> Measurement:

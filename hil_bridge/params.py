@@ -58,7 +58,7 @@ PARAMS: tuple[Param, ...] = (
     _P(
         "firmware",
         str,
-        "float",
+        "fixed",
         "control-law implementation: float64 golden model or the fixed-point STM32 firmware",
         choices=("float", "fixed"),
     ),

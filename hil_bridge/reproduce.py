@@ -20,7 +20,7 @@ from typing import Any
 from firmware_py.reference.params import ControllerKind, ControllerParams
 from firmware_py.signals import CONTROL_PERIOD_S, Measurement, Reference
 from firmware_py.tick import FloatFirmware
-from hil_bridge import closed_loop, figures, scenario
+from hil_bridge import closed_loop, figures, fil, scenario
 from hil_bridge.closed_loop import RunResult
 from hil_bridge.outputs import prepare_dir, write_json
 
@@ -65,33 +65,126 @@ class Row:
             "rms": s["rms"],
             "rms_settled": s["rms_settled"],
             "saturated_fraction": {ch: s["tau"][ch]["saturated_fraction"] for ch in "uwr"},
+            "allocation_reduced_fraction": (
+                s["allocation"]["fraction_reduced"] if "allocation" in s else None
+            ),
             "paper": PAPER.get(self.paper_key) if self.paper_key else None,
             **{k: v for k, v in s.items() if k in ("allocation", "link_settings")},
         }
 
 
+# The paper simulates ideal sensors: its tables are reproduced without the quantization of
+# the wire (1e-4 rad IMU yaw, 1 mm depth) that the firmware-in-the-loop runs have.
+IDEAL_SENSORS = ("sensors.yaw_quantization_rad=0", "sensors.depth_quantization_m=0")
+
+
 def base_rows() -> list[Row]:
-    """The rows of Tables 2-4 (ideal actuators, float golden model)."""
+    """The rows of Tables 2-4 (ideal actuators and sensors, float golden model)."""
     f = "firmware=float"
-    rows = [Row("table2", f"spiral β={b}", (f, f"beta={b}"), f"table2_beta{b}") for b in (1, 3, 5)]
+    rows = [
+        Row("table2", f"spiral β={b}", (f, f"beta={b}", *IDEAL_SENSORS), f"table2_beta{b}")
+        for b in (1, 3, 5)
+    ]
     for ctl in ("tds-leso-bsc", "bsc"):
         rows.append(
-            Row("table3", f"spiral β=5 {ctl}", (f, "beta=5", f"controller={ctl}"), f"table3_{ctl}")
+            Row(
+                "table3",
+                f"spiral β=5 {ctl}",
+                (f, "beta=5", f"controller={ctl}", *IDEAL_SENSORS),
+                f"table3_{ctl}",
+            )
         )
     for ctl in ("tds-leso-bsc", "bsc"):
         rows.append(
-            Row("table4", f"raster β=5 {ctl}", (f, "beta=5", f"controller={ctl}"), f"table4_{ctl}")
+            Row(
+                "table4",
+                f"raster β=5 {ctl}",
+                (f, "beta=5", f"controller={ctl}", *IDEAL_SENSORS),
+                f"table4_{ctl}",
+            )
         )
     return rows
 
 
-# Later stages (fixed-point firmware, full actuator chain, links) add rows here.
+# Later stages (full actuator chain) add rows here.
 EXTRA_ROWS: list[Callable[[], Iterable[Row]]] = []
 
 
 def _scenario_for(row: Row) -> scenario.Scenario:
     name = "raster" if row.table == "table4" or "raster" in row.label else "spiral"
-    return scenario.load(name).with_overrides(("output.figures=false", *row.overrides))
+    return scenario.load(name).with_overrides(
+        ("output.figures=false", "mode=inprocess", *row.overrides)
+    )
+
+
+def run_row(row: Row) -> RunResult:
+    """Run one row: in-process, or firmware-in-the-loop when the row says mode=lockstep."""
+    scn = _scenario_for(row)
+    if scn["mode"] == "lockstep":
+        return fil.run(scn, None, None).run
+    return closed_loop.run(scn)
+
+
+def fixed_point_rows() -> list[Row]:
+    """Tables 3-4 again with the fixed-point STM32 firmware (ideal actuators)."""
+    rows = []
+    for table, what in (("table3", "spiral"), ("table4", "raster")):
+        for ctl in ("tds-leso-bsc", "bsc"):
+            rows.append(
+                Row(
+                    f"{table}_fixed",
+                    f"{what} β=5 {ctl} fixed-point",
+                    ("firmware=fixed", "beta=5", f"controller={ctl}", *IDEAL_SENSORS),
+                    f"{table}_{ctl}",
+                )
+            )
+    return rows
+
+
+def full_chain_rows() -> list[Row]:
+    """Tables 3-4 with the full actuator chain: allocation → PWM → jets and servos."""
+    rows = []
+    for table, what in (("table3", "spiral"), ("table4", "raster")):
+        for ctl in ("tds-leso-bsc", "bsc"):
+            rows.append(
+                Row(
+                    f"{table}_full",
+                    f"{what} β=5 {ctl} full chain",
+                    (
+                        "firmware=fixed",
+                        "actuators=full",
+                        "beta=5",
+                        f"controller={ctl}",
+                        *IDEAL_SENSORS,
+                    ),
+                    f"{table}_{ctl}",
+                )
+            )
+    rows.append(
+        Row(
+            "table3_full",
+            "spiral β=1 tds-leso-bsc full chain",
+            ("firmware=fixed", "actuators=full", "beta=1", *IDEAL_SENSORS),
+            "table2_beta1",
+        )
+    )
+    return rows
+
+
+def link_rows() -> list[Row]:
+    """The fixed-point firmware over the default links (FIL, lockstep) against in-process."""
+    rows = []
+    for what, beta in (("spiral", 1), ("spiral", 5), ("raster", 5)):
+        for mode, label in (("inprocess", "in-process"), ("lockstep", "FIL, default links")):
+            rows.append(
+                Row(
+                    "links",
+                    f"{what} β={beta} {label}",
+                    ("firmware=fixed", f"beta={beta}", f"mode={mode}"),
+                    None,
+                )
+            )
+    return rows
 
 
 def time_controller(
@@ -135,10 +228,34 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="output directory (default: runs/reproduce)",
     )
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    parser.add_argument(
+        "--no-links",
+        action="store_true",
+        help="skip the firmware-in-the-loop rows over the default links",
+    )
 
 
 def _fmt(v: float | None, digits: int = 3) -> str:
     return "—" if v is None else f"{v:.{digits}f}"
+
+
+def _link_differences(rows: list[Row]) -> list[str]:
+    """Relative difference of the settled RMS, FIL over the default links vs in-process."""
+    out = ["| pair | Δe_x | Δe_y | Δe_z | Δe_θ |", "|---|---|---|---|---|"]
+    for a, b in zip(rows[::2], rows[1::2], strict=True):
+        assert a.result is not None and b.result is not None
+        ra, rb = a.result.summary["rms_settled"], b.result.summary["rms_settled"]
+        cells = " | ".join(f"{100 * (rb[k] / ra[k] - 1):+.0f} %" if ra[k] else "—" for k in AXES)
+        out.append(f"| {b.label} vs in-process | {cells} |")
+    out += [
+        "",
+        "Over the default links the position fix reaches the STM32 one control tick late "
+        "(it travels from the global locating system through the Jetson's UART), the IMU and "
+        "depth frames arrive about 0.8 ms after their sample and the PWM acts from the "
+        "actuator node's next 2 ms update: the horizontal errors grow most.",
+        "",
+    ]
+    return out
 
 
 def _running_time_note(timing: dict[str, Any]) -> str:
@@ -171,6 +288,13 @@ def render_report(rows: list[Row], td: dict[str, Any], timing: dict[str, Any]) -
         "table2": "Table 2: spiral, TDs-LESO-BSC, β ∈ {1, 3, 5}",
         "table3": "Table 3: spiral, β = 5, TDs-LESO-BSC against BSC",
         "table4": "Table 4: raster scan, β = 5, TDs-LESO-BSC against BSC",
+        "table3_fixed": "Table 3 with the fixed-point STM32 firmware",
+        "table4_fixed": "Table 4 with the fixed-point STM32 firmware",
+        "table3_full": "Table 3 with the fixed-point firmware and the full actuator chain "
+        "(allocation → PWM → jets and servos)",
+        "table4_full": "Table 4 with the fixed-point firmware and the full actuator chain",
+        "links": "The fixed-point firmware in the loop over the default links (115200 baud "
+        "UART, 1 Mbit/s CAN, their latencies) against the in-process binding",
     }
     for table in dict.fromkeys(r.table for r in rows):
         lines += [f"## {titles.get(table, table)}", ""]
@@ -185,6 +309,28 @@ def render_report(rows: list[Row], td: dict[str, Any], timing: dict[str, Any]) -
                 theirs = " | ".join(_fmt(paper[a]) for a in AXES) if paper else "— | — | — | —"
                 lines.append(f"| {row.label} | {window} | {ours} | {theirs} |")
         lines.append("")
+        alloc = [
+            (r.label, r.result.summary["allocation"])
+            for r in rows
+            if r.table == table and r.result is not None and "allocation" in r.result.summary
+        ]
+        for label, a in alloc:
+            lines.append(
+                f"- {label}: the allocation could not achieve the command in "
+                f"{100 * a['fraction_reduced']:.1f} % of the ticks (surge reduced "
+                f"{a['surge_reduced']}×, heave {a['heave_reduced']}×, yaw {a['yaw_reduced']}×)"
+            )
+        if alloc:
+            lines += [
+                "",
+                "Four ±0.95 N jets tilted at most π/6 cannot deliver the paper's ±4 N box: "
+                "heave while surging is limited to about 1 N. Under β = 5 the heave demand "
+                "exceeds it and the depth error grows: the paper's own 'limited thrust "
+                "capability', here counted.",
+                "",
+            ]
+        if table == "links":
+            lines += _link_differences([r for r in rows if r.table == "links"])
     lines += [
         "## TD derivative tracking (Sec. 4.1), spiral β = 1, settled",
         "",
@@ -212,12 +358,14 @@ def render_report(rows: list[Row], td: dict[str, Any], timing: dict[str, Any]) -
 def run(args: argparse.Namespace) -> int:
     """Run every row, write report.md, tables.json and the figures."""
     out = prepare_dir(args.out)
-    rows = base_rows()
+    rows = base_rows() + fixed_point_rows() + full_chain_rows()
     for extra in EXTRA_ROWS:
         rows.extend(extra())
+    if not args.no_links:
+        rows.extend(link_rows())
     for row in rows:
         print(f"running {row.table}: {row.label} ({', '.join(row.overrides)})")
-        row.result = closed_loop.run(_scenario_for(row))
+        row.result = run_row(row)
     spiral1 = next(r for r in rows if r.paper_key == "table2_beta1").result
     assert spiral1 is not None
     td = spiral1.summary["td_rms_settled"]

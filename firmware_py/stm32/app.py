@@ -38,6 +38,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from firmware_py.signals import Measurement, Reference
 from firmware_py.stm32.hal import Hal
+from firmware_py.stm32.pwm import PwmParams, failsafe_frame
 from firmware_py.tick import TickFirmware, TickResult
 from protocols import budget
 from protocols.can_codec import CanReceiver, CanTransmitter
@@ -138,8 +139,8 @@ class TickReport:
 
 
 def failsafe_pulses() -> tuple[int, ...]:
-    """ESCs neutral (1500 µs, zero thrust), every servo at its "H" pose (1500 µs, 0°)."""
-    return (1500,) * PWM_CHANNELS
+    """ESCs neutral (zero thrust), ankles at 0 rad, hips, knees and shells in their pose."""
+    return failsafe_frame(PwmParams())
 
 
 def reference_from_wire(msg: PositionTargetLocalNed) -> Reference:

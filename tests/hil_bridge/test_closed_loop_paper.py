@@ -8,12 +8,15 @@ import pytest
 
 from hil_bridge import closed_loop, scenario
 from hil_bridge.closed_loop import RunResult
+from hil_bridge.reproduce import IDEAL_SENSORS
 
 
 @cache
 def _run(name: str, *overrides: str) -> RunResult:
     return closed_loop.run(
-        scenario.load(name).with_overrides(("firmware=float", "output.figures=false", *overrides))
+        scenario.load(name).with_overrides(
+            ("firmware=float", "output.figures=false", *IDEAL_SENSORS, *overrides)
+        )
     )
 
 

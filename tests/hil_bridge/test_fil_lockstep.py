@@ -8,7 +8,7 @@ from functools import cache
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
-from firmware_py.stm32.app import State
+from firmware_py.stm32.app import State, failsafe_pulses
 from hil_bridge import closed_loop, fil, scenario
 from protocols.mavlink_codec import STM32_COMPONENT_ID, STM32_SYSTEM_ID, jetson_encoder
 from protocols.mavlink_messages import CommandLong
@@ -58,7 +58,7 @@ def test_uart_outage_sends_the_firmware_to_failsafe_and_it_stays_there() -> None
     # the position fix (500 ms limit) or the reference (200 ms) ages out after t = 1 s
     assert 1.0 < res.fil.reports[first_fs].t_us / 1e6 < 1.6
     assert all(s is State.FAILSAFE for s in states[first_fs:])  # latched until disarm
-    assert all(r.pulses_us == (1500,) * 18 for r in res.fil.reports[first_fs:])
+    assert all(r.pulses_us == failsafe_pulses() for r in res.fil.reports[first_fs:])
     summary = res.run.summary
     assert summary["firmware_state"]["failsafe_entries"] == 1
     assert summary["timing"]["violations"]["freshness"] > 0
