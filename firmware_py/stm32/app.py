@@ -235,7 +235,10 @@ class FirmwareApp:
         return n
 
     def _ages(self, now: int) -> tuple[int | None, int | None, int | None, int | None]:
-        ref_age = None if self.ref_rx_us is None else now - self.ref_rx_us
+        # the reference in use: how far behind now its validity time is (the Jetson sends each
+        # sample one tick ahead, so a healthy stream gives the STM32's tick phase)
+        ref = self._current_reference(now)
+        ref_age = None if ref is None else max(0, now - ref.t_us)
         return (
             ref_age,
             None if self.fix_us is None else now - self.fix_us,
