@@ -51,9 +51,15 @@ def trace_run(scn: Scenario) -> FixedControlLaw:
     Same planner, plant, disturbance, sensors and tick order as the runner's ideal-actuator
     path; the firmware is the registry's ``fixed`` one, with tracing on.
     """
-    fw = closed_loop.make_firmware(scn)  # validates actuators
-    if not isinstance(fw, FixedControlLaw):
-        raise ScenarioError("firmware", scn["firmware"], "'fixed'")
+    if scn["actuators"] != "ideal":
+        raise ScenarioError(
+            "actuators",
+            scn["actuators"],
+            "'ideal' (golden vectors cover the control law with the saturated τ applied)",
+        )
+    fw = closed_loop.make_firmware(scn)
+    if type(fw) is not FixedControlLaw:
+        raise ScenarioError("firmware", scn["firmware"], "'fixed' with ideal actuators")
     fw.trace = []
     planner = closed_loop.make_planner(scn)
     plant = Plant(

@@ -51,14 +51,14 @@ def test_no_q_format_clamps_on_the_paper_s_runs(name: str, kind: str) -> None:
     assert fw.state.sat[Sat.INPUT] == 0
 
 
-def test_the_registry_builds_the_fixed_firmware() -> None:
-    fw = closed_loop.make_firmware(_scn("spiral", "firmware=fixed"))
-    assert isinstance(fw, FixedControlLaw)
+def test_the_registry_builds_the_fixed_control_law_for_ideal_actuators() -> None:
+    fw = closed_loop.make_firmware(_scn("spiral", "firmware=fixed", "actuators=ideal"))
+    assert type(fw) is FixedControlLaw
 
 
-def test_full_actuators_are_refused_for_now() -> None:
+def test_vectors_refuse_the_full_actuator_chain() -> None:
     with pytest.raises(ScenarioError, match="actuators"):
-        closed_loop.make_firmware(_scn("spiral", "firmware=fixed", "actuators=full"))
+        trace_run(_scn("spiral", "firmware=fixed", "actuators=full"))
 
 
 def test_run_command_with_the_fixed_firmware(
