@@ -22,6 +22,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "reproduce": ("hil_bridge.reproduce", "reproduce the paper's Tables 2-4 and figures"),
     "params": ("hil_bridge.cmd_params", "list every scenario parameter with range and unit"),
     "icd": ("protocols.icd", "render or check the interface control document"),
+    "inspect": ("hil_bridge.cmd_inspect", "summarize a run's recording; recover a truncated one"),
+    "replay": ("hil_bridge.cmd_replay", "replay a recording through the firmware, bit for bit"),
     "vectors": ("hil_bridge.cmd_vectors", "export fixed-point golden vectors of a scenario"),
 }
 
