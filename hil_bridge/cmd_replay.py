@@ -160,12 +160,8 @@ def tick_differences(out: TickOutputs, io: TickIo) -> list[str]:
 
 
 def app_config(scn: Scenario) -> AppConfig:
-    """The firmware configuration of the lockstep run (as :func:`hil_bridge.fil.build`)."""
-    return AppConfig(
-        telemetry_profile=scn["link.telemetry"],
-        signing=fil.signing_config(scn),
-        send_tau_frame=scn["actuators"] == "ideal",
-    )
+    """The firmware configuration of the lockstep run (shared with :mod:`hil_bridge.fil`)."""
+    return fil.app_config(scn)
 
 
 def replay(path: Path, overrides: Sequence[str] = ()) -> ReplayResult:

@@ -89,6 +89,15 @@ def check_fatal(scn: Scenario) -> tuple[str, ...]:
     return tuple(fatal)
 
 
+def app_config(scn: Scenario) -> AppConfig:
+    """The firmware configuration a scenario gives (the lockstep run and replay share it)."""
+    return AppConfig(
+        telemetry_profile=scn["link.telemetry"],
+        signing=signing_config(scn),
+        send_tau_frame=scn["actuators"] == "ideal",
+    )
+
+
 def control_factory(scn: Scenario) -> Callable[[], TickFirmware]:
     """A fresh control law each time the firmware enters TRACKING."""
     return lambda: closed_loop.make_firmware(scn)
@@ -249,15 +258,7 @@ def build(scn: Scenario) -> Fil:
     pwm = CapturePwm(io)
     hal = Hal(clock, TapSerial(uart.b, io), TapCan(stm32_can, io), pwm)
     ideal_act = scn["actuators"] == "ideal"
-    app = FirmwareApp(
-        hal,
-        control_factory(scn),
-        AppConfig(
-            telemetry_profile=scn["link.telemetry"],
-            signing=signing,
-            send_tau_frame=ideal_act,
-        ),
-    )
+    app = FirmwareApp(hal, control_factory(scn), app_config(scn))
     x0, y0, z0, th0 = closed_loop.initial_pose(scn, planner)
     plant = Plant(
         closed_loop.make_plant_params(scn),
@@ -398,6 +399,10 @@ def run(
             stack.enter_context(rec)
         end = (n_ticks - 1) * CONTROL_PERIOD_US + stm32_phase + 1
         fil.sched.run_until(end)
+        if rec is not None and fil.reports:
+            # let the last tick's frames finish on the bus before they are drained
+            fil.sched.run_until(end + CONTROL_PERIOD_US - stm32_phase - 1)
+            _record_end(fil, rec, candump, len(fil.reports) - 1)
     wall = time.perf_counter() - wall0
     summary = closed_loop.summarize(scn, ts)
     summary["mode"] = "lockstep"
@@ -542,23 +547,52 @@ def _record_tick(
         if candump is not None:
             for frame in frames:
                 candump.write(frame.end_ns // 1000, frame.arbitration_id, frame.data)
-    uart_ab = fil.uart.a_to_b.bytes_in_tick(k)
-    uart_ba = fil.uart.b_to_a.bytes_in_tick(k)
-    arrivals = fil.plant_node.stats.last_pwm_arrival_us
-    late = arrivals[-1] - (t_us - CONTROL_PERIOD_US) if arrivals and arrivals[-1] >= 0 else None
+    if k > 0:
+        _record_timing(fil, rec, k - 1)  # the previous tick is complete on every link
+
+
+def _record_timing(fil: Fil, rec: Recorder, k: int) -> None:
+    """/timing of tick k: bytes and bits that STARTED in it (call once tick k is over)."""
+    # the PWM frames of tick k are checked at the sensor instant of tick k + 1
+    arrival = fil.plant_node.stats.arrival_by_tick.get(k)
+    late = None if arrival is None else arrival - k * CONTROL_PERIOD_US
     rec.write(
         "/timing",
-        t_ns,
+        (k * CONTROL_PERIOD_US + CONTROL_PERIOD_US) * 1000,
         {
             "tick": k,
-            "uart_jetson_to_stm32_bytes": uart_ab,
-            "uart_stm32_to_jetson_bytes": uart_ba,
+            "uart_jetson_to_stm32_bytes": fil.uart.a_to_b.bytes_in_tick(k),
+            "uart_stm32_to_jetson_bytes": fil.uart.b_to_a.bytes_in_tick(k),
             "uart_budget_bytes": fil.uart.a_to_b.budget_bytes,
             "can_bits": fil.bus.bits_in_tick(k),
             "can_budget_bits": can_budget_bits(fil.scn["link.can.bitrate"]),
             "pwm_arrival_after_tick_us": late,
         },
     )
+
+
+def _record_end(fil: Fil, rec: Recorder, candump: CandumpWriter | None, last_tick: int) -> None:
+    """After the last tick: its frames and chunks still on the links, and its /timing."""
+    t_end_ns = (last_tick + 1) * CONTROL_PERIOD_US * 1000
+    for chunk in fil.uart.a_to_b.drain_chunks():
+        rec.write(
+            "/uart/jetson_to_stm32", chunk.t_us * 1000, uart_chunk_message(chunk, "jetson_to_stm32")
+        )
+    for chunk in fil.uart.b_to_a.drain_chunks():
+        rec.write(
+            "/uart/stm32_to_jetson", chunk.t_us * 1000, uart_chunk_message(chunk, "stm32_to_jetson")
+        )
+    frames = fil.bus.drain_frames()
+    if frames:
+        rec.write(
+            "/can/frames",
+            t_end_ns,
+            {"tick": last_tick, "frames": [can_frame_message(f) for f in frames]},
+        )
+        if candump is not None:
+            for frame in frames:
+                candump.write(frame.end_ns // 1000, frame.arbitration_id, frame.data)
+    _record_timing(fil, rec, last_tick)
 
 
 def _percentile(values: list[int], q: float) -> int | None:

@@ -43,6 +43,7 @@ class PlantNodeStats:
     tau_frames: int = 0
     deadline_misses: int = 0  # ticks whose PWM frames had not arrived by the next tick
     last_pwm_arrival_us: list[int] = field(default_factory=list)  # per tick, latest frame
+    arrival_by_tick: dict[int, int] = field(default_factory=dict)  # STM32 tick → arrival [µs]
 
 
 class PlantNode:
@@ -128,6 +129,9 @@ class PlantNode:
             if self._frames_this_tick == 0:
                 self.stats.deadline_misses += 1
             self.stats.last_pwm_arrival_us.append(self._latest_arrival)
+            if self._latest_arrival >= 0:
+                # frames checked at t_k were sent by the STM32 tick of t_{k-1}
+                self.stats.arrival_by_tick[now_us // CONTROL_PERIOD_US - 1] = self._latest_arrival
         self._frames_this_tick = 0
         self._latest_arrival = -1
         self._advance_to(now_us)

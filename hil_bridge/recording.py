@@ -30,7 +30,7 @@ import zstandard
 from mcap.decoder import DecoderFactory
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
-from mcap.records import Channel, DataEnd, Footer, Header, Message, Schema
+from mcap.records import Channel, DataEnd, Footer, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
@@ -513,6 +513,8 @@ def recover(
                         sequence=record.sequence,
                     )
                     messages += 1
+                elif isinstance(record, Metadata):
+                    writer.add_metadata(record.name, dict(record.metadata))
                 elif isinstance(record, DataEnd | Footer):
                     complete = True
                     break

@@ -99,7 +99,9 @@ def test_crash_leaves_a_readable_file(tmp_path: Path) -> None:
     summarize(path)
     # the STM32 tick at 3 s (+ 1 ms phase) raises before it is recorded: ticks 0..149
     assert assert_ticks_contiguous(path) == 150
-    assert summarize(path)["topics"]["/timing"]["count"] == 150
+    # /timing of a tick is written once the tick is over on every link: the crashed run's
+    # last tick has none
+    assert summarize(path)["topics"]["/timing"]["count"] == 149
     assert replay(path).identical
 
 

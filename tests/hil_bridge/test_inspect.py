@@ -107,12 +107,6 @@ def test_timing_matches_the_run_summary(
     assert t["can"]["ticks_counted"] == 199  # the last tick's frames were still on the bus
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="fil._record_tick writes /timing can_bits = bus.bits_in_tick(k) at the STM32 tick, "
-    "before the firmware's own PWM/τ/heartbeat frames of tick k are on the bus: it undercounts "
-    "(535 vs 1420 bits on tick 0); inspect computes CAN bits from /can/frames instead",
-)
 def test_timing_can_bits_count_the_whole_tick(outage: tuple[Path, fil.FilResult]) -> None:
     path = outage[0]
     bits: dict[int, int] = {}

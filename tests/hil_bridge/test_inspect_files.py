@@ -142,12 +142,6 @@ def test_missing_scenario_metadata() -> None:
         scenario_from_metadata({"scenario": {"json": "{", "source": "x"}})
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="recording.recover copies schemas, channels and messages but not Metadata "
-    "records: a recovered run loses its scenario and cannot be replayed (replay the "
-    "truncated original instead)",
-)
 def test_recover_keeps_the_scenario_metadata(recording: Path, tmp_path: Path) -> None:
     path = cut(recording, tmp_path / "run.mcap", 0.6)
     recover(path, tmp_path / "out.mcap")
