@@ -58,3 +58,32 @@ class RecordingInterrupted(RecordingError):  # noqa: N818  # a signal, not a fau
     def __init__(self, signum: int) -> None:
         self.signum = signum
         super().__init__(f"recording interrupted by signal {signum}; the file was finished")
+
+
+class RealtimeError(BridgeError):
+    """A real-time run could not start, or one of its processes failed or hung."""
+
+
+class RealtimeChildError(RealtimeError):
+    """A process of a real-time run died or reported an error.
+
+    ``process`` names it ("firmware" or "world"), ``exitcode`` is its exit status (negative:
+    the signal that ended it; None: still running when the run was abandoned), ``detail``
+    what it reported.
+    """
+
+    def __init__(self, process: str, exitcode: int | None, detail: str, others: str = "") -> None:
+        self.process = process
+        self.exitcode = exitcode
+        self.detail = detail
+        how = "" if exitcode is None else f" (exit code {exitcode})"
+        extra = f"; {others}" if others else ""
+        super().__init__(f"the {process} process failed{how}: {detail}{extra}")
+
+
+class RunInterrupted(RecordingInterrupted):
+    """SIGTERM arrived during a real-time run; its processes were stopped first."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.args = (f"real-time run interrupted by signal {signum}; its processes were stopped",)
