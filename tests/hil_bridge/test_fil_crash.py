@@ -73,7 +73,8 @@ def assert_last_tick_complete(path: Path, n: int) -> None:
     # a signal lands between two messages of one tick: every tick before the last is whole
     counts = summarize(path)["topics"]
     assert n - 1 <= counts["/stm32/io"]["count"] <= n
-    assert n - 1 <= counts["/timing"]["count"] <= n
+    # /timing of tick k is written at tick k + 1, once tick k is over on every link
+    assert n - 2 <= counts["/timing"]["count"] <= n - 1
 
 
 @pytest.mark.parametrize(("signum", "code"), [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
