@@ -607,7 +607,7 @@ class FixedControlLaw:
         self.trace: list[TickTrace] | None = [] if trace else None
 
     def tick(self, meas: Measurement, ref: Reference) -> TickResult:
-        """One 20 ms tick: control step, LESO update with the saturated τ (SPEC §7)."""
+        """One 20 ms tick: control step, actuation, LESO update with the applied τ (SPEC §7)."""
         state = self.state
         cnt = list(state.sat)
         mq = measurement_q(meas, cnt)
@@ -617,15 +617,25 @@ class FixedControlLaw:
         pq = self.params_q
         started = state.started
         state, out = control_step_q(pq, state, mq, rq)
-        state = observer_step_q(pq, state, (out.tau_u, out.tau_w, out.tau_r))
+        applied, pulses = self.actuate(out)
+        state = observer_step_q(pq, state, applied)
         self.state = state
         self._s_line = unwrap_mod32(out.s, self._s_line) if started else out.s
         if self.trace is not None:
             self.trace.append(TickTrace(mq, rq, out, state))
         return TickResult(
             control=output_from_q(out, self._s_line),
-            applied=wrench_from_q(out.tau_u, out.tau_w, out.tau_r),
+            applied=wrench_from_q(*applied),
+            pulses_us=pulses,
         )
+
+    def actuate(self, out: ControlOutputQ) -> tuple[tuple[int, int, int], tuple[int, ...] | None]:
+        """The τ applied this tick (fed to the LESO) and the PWM pulses, if any.
+
+        Ideal actuators: the saturated command itself, no PWM. The full chain
+        (:class:`~firmware_py.stm32.chain.FixedControlChain`) allocates and maps to PWM.
+        """
+        return (out.tau_u, out.tau_w, out.tau_r), None
 
     @property
     def saturations(self) -> dict[str, int]:

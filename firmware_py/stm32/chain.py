@@ -12,26 +12,15 @@ converted at the edge, as in :class:`~firmware_py.stm32.binding.FixedControlLaw`
 from __future__ import annotations
 
 from firmware_py.reference.params import ControllerParams
-from firmware_py.signals import Measurement, Reference
 from firmware_py.stm32.allocation import (
     N_SAT_COUNTERS,
     AllocParams,
     allocate_q,
     quantize_params,
 )
-from firmware_py.stm32.binding import (
-    FixedControlLaw,
-    _with_sat,
-    measurement_q,
-    output_from_q,
-    reference_q,
-    unwrap_mod32,
-    wrench_from_q,
-)
-from firmware_py.stm32.control_q import control_step_q, observer_step_q
+from firmware_py.stm32.binding import FixedControlLaw
+from firmware_py.stm32.control_q import ControlOutputQ
 from firmware_py.stm32.pwm import N_PWM_COUNTERS, PwmMode, PwmParams, failsafe_frame, pwm_frame
-from firmware_py.stm32.qformats import Sat
-from firmware_py.tick import TickResult
 
 ALLOC_COUNTERS = 0  # index of the allocation counters (surge, heave, yaw) in ``counters``
 PWM_COUNTERS = N_SAT_COUNTERS  # index of the PWM counters (ESC, ankle, servo)
@@ -55,17 +44,8 @@ class FixedControlChain(FixedControlLaw):
         self.counters = [0] * (N_SAT_COUNTERS + N_PWM_COUNTERS)
         self.allocation_saturated_ticks = 0
 
-    def tick(self, meas: Measurement, ref: Reference) -> TickResult:
-        """One 20 ms tick of the whole chain."""
-        state = self.state
-        cnt = list(state.sat)
-        mq = measurement_q(meas, cnt)
-        rq = reference_q(ref, cnt)
-        if cnt[Sat.INPUT] != state.sat[Sat.INPUT]:
-            state = _with_sat(state, tuple(cnt))
-        pq = self.params_q
-        started = state.started
-        state, out = control_step_q(pq, state, mq, rq)
+    def actuate(self, out: ControlOutputQ) -> tuple[tuple[int, int, int], tuple[int, ...] | None]:
+        """Allocate the saturated τ to jets and ankles; the achieved τ and the 18 pulses."""
         before = sum(self.counters[:N_SAT_COUNTERS])
         alloc = allocate_q(
             self.alloc_q, out.tau_u, out.tau_w, out.tau_r,
@@ -73,19 +53,11 @@ class FixedControlChain(FixedControlLaw):
         )  # fmt: skip
         if sum(self.counters[:N_SAT_COUNTERS]) != before:
             self.allocation_saturated_ticks += 1
-        achieved = (alloc.tau_u_q, alloc.tau_w_q, alloc.tau_r_q)
-        state = observer_step_q(pq, state, achieved)
         pulses = pwm_frame(
             alloc.F_q, alloc.gamma_q, PwmMode.RUN, self.pwm_params,
             counters=self.counters, index=PWM_COUNTERS,
         )  # fmt: skip
-        self.state = state
-        self._s_line = unwrap_mod32(out.s, self._s_line) if started else out.s
-        return TickResult(
-            control=output_from_q(out, self._s_line),
-            applied=wrench_from_q(*achieved),
-            pulses_us=tuple(pulses),
-        )
+        return (alloc.tau_u_q, alloc.tau_w_q, alloc.tau_r_q), tuple(pulses)
 
     def allocation_report(self, ticks: int) -> dict[str, object]:
         """How often the allocation could not achieve the command (for summary.json)."""
