@@ -48,7 +48,7 @@ from multiprocessing.connection import Connection
 from multiprocessing.connection import wait as mp_wait
 from pathlib import Path
 from types import FrameType
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 import numpy.typing as npt
@@ -56,7 +56,7 @@ import numpy.typing as npt
 from firmware_py.jetson.node import JetsonNode
 from firmware_py.reference.backstepping import Pose, body_errors
 from firmware_py.signals import CONTROL_PERIOD_US
-from firmware_py.stm32.app import AppConfig, FirmwareApp, State, TickReport
+from firmware_py.stm32.app import FirmwareApp, State, TickReport
 from firmware_py.stm32.hal import CanPort, Hal, SerialPort
 from hil_bridge import closed_loop, fil
 from hil_bridge.closed_loop import RunResult
@@ -319,11 +319,7 @@ class _FirmwareSide:
         self.app = FirmwareApp(
             Hal(self.clock, self.uart, self.can, CapturePwm()),
             fil.control_factory(scn),
-            AppConfig(
-                telemetry_profile=scn["link.telemetry"],
-                signing=fil.signing_config(scn),
-                send_tau_frame=scn["actuators"] == "ideal",
-            ),
+            fil.app_config(scn),  # the lockstep run's firmware configuration
         )
 
     def ready_info(self) -> dict[str, Any]:
@@ -678,7 +674,7 @@ class _Supervisor:
                 if msg[0] == "error":
                     c.error = msg[1]
 
-    def _fail(self, first: _Child) -> None:
+    def _fail(self, first: _Child) -> NoReturn:
         """Give the others a moment to report, then raise naming the process(es)."""
         end = time.monotonic() + SETTLE_S
         while time.monotonic() < end:
@@ -1092,8 +1088,10 @@ RT_TIMING_SCHEMA = {
         "tick": {"type": "integer"},
         "world_lateness_us": {"type": "integer"},
         "stm32_lateness_us": {"type": ["integer", "null"]},
-        "stm32_compute_us": {"type": ["number", "null"]},
+        "stm32_compute_us": {"type": ["number", "null"], "description": "wall time of the tick"},
+        "stm32_cpu_us": {"type": ["number", "null"], "description": "CPU time of the tick"},
         "world_compute_us": {"type": "number"},
+        "world_cpu_us": {"type": "number"},
         "uart_jetson_to_stm32_bytes": {"type": "integer"},
         "uart_stm32_to_jetson_bytes": {"type": ["integer", "null"]},
         "uart_budget_bytes": {"type": "integer"},
@@ -1175,7 +1173,9 @@ def _record(scn: Scenario, out_dir: Path, ts: TimeSeries, c: _Collected) -> list
                     "world_lateness_us": int(w.lateness_us[k]),
                     "stm32_lateness_us": int(fw.lateness_us[k]) if fw is not None else None,
                     "stm32_compute_us": float(fw.compute_us[k]) if fw is not None else None,
+                    "stm32_cpu_us": float(fw.cpu_us[k]) if fw is not None else None,
                     "world_compute_us": float(w.compute_us[k]),
+                    "world_cpu_us": float(w.cpu_us[k]),
                     "uart_jetson_to_stm32_bytes": w.uart.tick_bytes.get(k, 0),
                     "uart_stm32_to_jetson_bytes": (
                         fw.uart.tick_bytes.get(k, 0) if fw is not None else None
