@@ -75,7 +75,10 @@ class JetsonNode:
         self.planner = planner
         self.clock = clock
         self.uart = uart
-        self.tx: MavlinkEncoder = jetson_encoder(signing=signing)
+        # signing off: sign nothing (the default signed set needs a key)
+        self.tx: MavlinkEncoder = jetson_encoder(
+            signing=signing, signed_messages=None if signing is not None else ()
+        )
         key = signing.key if signing is not None else None
         self.rx: MavlinkReceiver = jetson_receiver(key=key)
         self.arm_pending = arm_at_start

@@ -10,15 +10,19 @@ from dataclasses import dataclass
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
+from firmware_py.jetson.node import JetsonNode
 from firmware_py.signals import CONTROL_PERIOD_US
 from firmware_py.stm32.app import State
-from hil_bridge import fil, scenario
+from hil_bridge import closed_loop, fil, scenario
 from hil_bridge.gcs import GcsEndpoint
+from hil_bridge.links import UartPair
+from hil_bridge.scheduler import VirtualClock
 from protocols.mavlink_codec import (
     DEFAULT_SIGNING_KEY,
     MavlinkEncoder,
     SigningConfig,
     jetson_receiver,
+    stm32_receiver,
 )
 from protocols.mavlink_messages import CommandLong, Heartbeat
 
@@ -124,3 +128,15 @@ def test_signed_disarm_then_arm_take_effect(rig: Rig) -> None:
     assert rig.f.app.state.name == "TRACKING"
     assert armed(rig.heartbeats()[-1])
     assert rig.f.app.rx.counters.unsigned == 0
+
+
+def test_jetson_with_signing_off_sends_unsigned_frames() -> None:
+    clock = VirtualClock()
+    uart = UartPair(115_200, clock=clock, ideal=True)
+    planner = closed_loop.make_planner(scenario.load("spiral"))
+    jetson = JetsonNode(planner, clock, uart.a, None)
+    jetson.tick()
+    got = stm32_receiver(key=None).feed(uart.b.read())
+    assert got  # reference, heartbeat, arm command
+    assert not any(r.signed for r in got)
+    assert all(r.frame[2] == 0 for r in got)  # no incompat flags: no signature
