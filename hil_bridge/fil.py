@@ -38,6 +38,7 @@ from firmware_py.tick import TickFirmware
 from hil_bridge import closed_loop, metrics
 from hil_bridge.closed_loop import RunResult
 from hil_bridge.errors import ScenarioError
+from hil_bridge.gcs import GcsEndpoint
 from hil_bridge.hal_tap import IO_SCHEMA, CapturePwm, TapCan, TapSerial, TickIo
 from hil_bridge.links import CanFault, EmulatedCanBus, FaultKind, UartPair
 from hil_bridge.plant_node import PlantNode
@@ -205,6 +206,7 @@ class Fil:
     reports: list[TickReport] = field(default_factory=list)
     compute_us: list[float] = field(default_factory=list)
     nominal: Any = None  # the controller's nominal model (for the true lumped disturbance)
+    gcs: GcsEndpoint | None = None
 
 
 def build(scn: Scenario) -> Fil:
@@ -253,7 +255,13 @@ def build(scn: Scenario) -> Fil:
 
     signing = signing_config(scn)
     planner = closed_loop.make_planner(scn)
-    jetson = JetsonNode(planner, clock, uart.a, signing)
+    # the ground-station endpoint (loopback only): telemetry out, commands relayed to the STM32
+    gcs = GcsEndpoint(scn["gcs.url"]) if scn["gcs.url"] else None
+    jetson = JetsonNode(
+        planner, clock, uart.a, signing,
+        gcs_out=gcs.forward if gcs is not None else None,
+        gcs_in=gcs.poll if gcs is not None else None,
+    )  # fmt: skip
     io = TickIo()
     pwm = CapturePwm(io)
     hal = Hal(clock, TapSerial(uart.b, io), TapCan(stm32_can, io), pwm)
@@ -279,7 +287,7 @@ def build(scn: Scenario) -> Fil:
         on_fix=jetson.set_fix,
     )
     nominal = closed_loop.make_controller_params(scn).model
-    return Fil(scn, sched, uart, bus, jetson, app, node, io, pwm, planner, nominal=nominal)
+    return Fil(scn, sched, uart, bus, jetson, app, node, io, pwm, planner, nominal=nominal, gcs=gcs)
 
 
 def _faults(scn: Scenario, bus: EmulatedCanBus) -> None:
@@ -395,6 +403,8 @@ def run(
         for closer in (tlog, candump):
             if closer is not None:
                 stack.callback(closer.close)
+        if fil.gcs is not None:
+            stack.callback(fil.gcs.close)
         if rec is not None:
             stack.enter_context(rec)
         end = (n_ticks - 1) * CONTROL_PERIOD_US + stm32_phase + 1

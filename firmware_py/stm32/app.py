@@ -173,7 +173,8 @@ class FirmwareApp:
         self.config = config if config is not None else AppConfig()
         key = self.config.signing.key if self.config.signing is not None else None
         self.rx: MavlinkReceiver = stm32_receiver(key=key)
-        self.tx: MavlinkEncoder = stm32_encoder(signing=self.config.signing)
+        signed = None if self.config.signing is not None else ()  # signing off: sign nothing
+        self.tx: MavlinkEncoder = stm32_encoder(signing=self.config.signing, signed_messages=signed)
         self.can_rx = CanReceiver(accept=("IMU_YAW", "DEPTH", "ACT_HB", "IMU_HB", "DEPTH_HB"))
         self.can_tx = CanTransmitter()
         self.schedule = [
