@@ -87,7 +87,11 @@ def format_table(summary: dict[str, Any]) -> str:
         (f"settled (t ≥ {summary['settle_s']:g} s)", "rms_settled"),
     ):
         r = summary[key]
-        lines.append(f"{label:<24}{r['x']:>10.4f}{r['y']:>10.4f}{r['z']:>10.4f}{r['theta']:>11.4f}")
+        cells = [
+            f"{'n/a' if v is None or not math.isfinite(v) else f'{v:.4f}':>{w}}"
+            for v, w in ((r["x"], 10), (r["y"], 10), (r["z"], 10), (r["theta"], 11))
+        ]
+        lines.append(f"{label:<24}{''.join(cells)}")
     lines.append("")
     lines.append(f"{'control':<24}{'peak |τ|':>10}{'limit':>10}{'saturated':>11}")
     for ch, unit in (("u", "N"), ("w", "N"), ("r", "N·m")):
