@@ -67,7 +67,10 @@ def write_run(result: RunResult, out: Path) -> list[Path]:
     )
     if scn["output.figures"]:
         series = {name: result.series.col(name) for name in result.series.index}
-        title = f"{scn['name']}: {scn['controller']}, β = {scn['beta']:g}"
+        title = (
+            f"{scn['name']}: {scn['controller']}, {scn['firmware']} firmware, {scn['mode']}, "
+            f"β = {scn['beta']:g}"
+        )
         written.extend(figures.run_figures(series, out, title, CONTROL_PERIOD_S))
     return written
 
