@@ -11,7 +11,8 @@ check (2.4.50) stores a frame's timestamp before verifying the signature, so one
 frame with a far-future timestamp locks the genuine sender out. This receiver finds frame
 starts itself (resyncing one byte after a failed candidate), checks the CRC with the
 message's CRC_EXTRA, verifies the signature FIRST and only then updates the per-stream
-timestamp, and hands the verified frame to pymavlink's ``parse_buffer`` to decode.
+timestamp, and decodes the verified payload with the message's pymavlink layout (struct
+format, field order, array lengths) into pymavlink's message object.
 
 Signing (MAVLink 2): signature = first 6 bytes of SHA-256(key ‖ frame[0 : end of
 timestamp]), i.e. over the secret key, the whole frame from the 0xFD magic through the
@@ -22,8 +23,9 @@ CRC, the link id byte and the 6-byte little-endian timestamp. Timestamps count 1
 from __future__ import annotations
 
 import hashlib
+import struct
 from collections.abc import Iterable
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, field, fields, replace
 from enum import StrEnum
 
 from pymavlink.dialects.v20 import common as mavlink2
@@ -206,7 +208,8 @@ class MavlinkEncoder:
         """
         if t_us < 0:
             raise EncodeError(f"t_us = {t_us} is not allowed: time must be ≥ 0 µs")
-        record.check_representable()
+        mav_msg = record.to_mavlink()
+        record.check_representable(mav_msg)
         if validate:
             problem = record.check(self._limits)
             if problem is not None:
@@ -220,7 +223,7 @@ class MavlinkEncoder:
             if self._mav.signing.timestamp > TIMESTAMP_MAX:
                 raise EncodeError("signing timestamp exceeds 48 bits")
         self._mav.signing.sign_outgoing = do_sign
-        self._mav.send(record.to_mavlink())
+        self._mav.send(mav_msg)
         return self._out.last
 
 
@@ -288,14 +291,42 @@ def _crc16(data: bytes) -> int:
 
 @dataclass(frozen=True, slots=True)
 class _Spec:
+    """What the receiver needs of one accepted message type (constants of its class)."""
+
     record: type[MavMessage]
     crc_extra: int
-    max_len: int
+    max_len: int  # [B] full payload length (the struct size; MAVLink 2 trims trailing 0s)
     mav_class: type[mavlink2.MAVLink_message]
+    extra_byte: bytes = field(init=False)  # CRC_EXTRA as the byte the CRC runs over
+    # (index in the unpacked wire tuple, element count) of each constructor argument
+    args: tuple[tuple[int, int], ...] = field(init=False)
 
-    @property
-    def extra_byte(self) -> bytes:
-        return bytes((self.crc_extra,))
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "extra_byte", bytes((self.crc_extra,)))
+        # pymavlink's layout: the wire carries fields sorted by size (``orders`` maps an
+        # argument to its wire field), arrays take ``lengths`` consecutive struct items
+        lengths = self.mav_class.lengths
+        args = []
+        for order in self.mav_class.orders:
+            args.append((sum(lengths[:order]), lengths[order]))
+        object.__setattr__(self, "args", tuple(args))
+
+    def decode(self, payload: bytes) -> mavlink2.MAVLink_message:
+        """The pymavlink message of a checked payload, as pymavlink's ``decode`` builds it
+        (zero-extended to the full length, arrays as lists, strings without trailing 0s);
+        the framing, CRC and signature are checked before, so not again here."""
+        if len(payload) < self.max_len:
+            payload += bytes(self.max_len - len(payload))
+        t = self.mav_class.unpacker.unpack(payload)
+        values: list[object] = []
+        for tip, n in self.args:
+            v = t[tip]
+            if isinstance(v, bytes):
+                v = v.rstrip(b"\x00")
+            elif n > 1:
+                v = list(t[tip : tip + n])
+            values.append(v)
+        return self.mav_class(*values)
 
 
 class MavlinkReceiver:
@@ -346,14 +377,7 @@ class MavlinkReceiver:
         self._bad_until = 0  # buffer index before which failed candidates are not recounted
         self._c = MavlinkRxCounters()
         self._rescan = ""  # set by _accept: "frame" or "signature" — what to rescan
-        self._mav = self._new_parser()
         self.last_drop = ""  # why the most recent frame was dropped (diagnostics)
-
-    @staticmethod
-    def _new_parser() -> mavlink2.MAVLink:
-        mav = mavlink2.MAVLink(None)
-        mav.robust_parsing = True
-        return mav
 
     @property
     def counters(self) -> MavlinkRxCounters:
@@ -484,18 +508,13 @@ class MavlinkReceiver:
         if prev is not None:
             self._c.seq_lost += (seq - prev - 1) & 0xFF
         self._last_seq[skey] = seq
-        msgs = self._mav.parse_buffer(frame)
-        if (
-            msgs is None
-            or len(msgs) != 1
-            or not isinstance(msgs[0], spec.mav_class)
-            or self._mav.buf_len() != 0
-        ):
-            self._mav = self._new_parser()  # cannot happen after our checks; stay safe
-            self._drop("out_of_range", f"{name} payload did not decode")
+        try:
+            decoded = spec.decode(frame[HEADER_LEN : HEADER_LEN + frame[1]])
+        except (struct.error, TypeError, ValueError):
+            self._drop("out_of_range", f"{name} payload did not decode")  # cannot happen
             return None
         try:
-            record = spec.record.from_mavlink(msgs[0])
+            record = spec.record.from_mavlink(decoded)
         except (EncodeError, ValueError, TypeError) as err:
             self._drop("out_of_range", f"{name}: {err}")
             return None

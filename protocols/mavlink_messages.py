@@ -29,6 +29,7 @@ DO_SET_MODE_MAX = 1 << 24  # largest custom mode carried exactly by a float32 pa
 ARM_FORCE_MAGIC = 21196.0  # MAV_CMD_COMPONENT_ARM_DISARM param2 that forces arming/disarming
 
 ProblemKind = Literal["non_finite", "out_of_range"]
+_NUMBER = float | int  # what a float32 field takes
 
 _INT_RANGES: dict[str, tuple[int, int]] = {
     "uint8_t": (0, 0xFF),
@@ -80,6 +81,8 @@ class FieldProblem:
 
 
 def _check_float(msg: str, name: str, value: float, bound: float, unit: str) -> FieldProblem | None:
+    if -bound <= value <= bound:
+        return None  # the usual case first (bounds are finite: NaN and ±inf fail it)
     if not math.isfinite(value):
         return FieldProblem("non_finite", msg, name, value, "a finite float")
     if abs(value) > bound:
@@ -127,27 +130,57 @@ class MavMessage:
         """(target_system, target_component) for addressed messages, else None."""
         return None
 
-    def check_representable(self) -> None:
-        """Raise EncodeError if a field does not fit its wire type (int range, float32)."""
-        mav = self.to_mavlink()
+    def check_representable(self, mav: mavlink2.MAVLink_message | None = None) -> None:
+        """Raise EncodeError if a field does not fit its wire type (int range, float32).
+
+        ``mav`` is this record's :meth:`to_mavlink` object when the caller has built it
+        already (the encoder checks the very object it sends); None builds it here.
+        """
+        if mav is None:
+            mav = self.to_mavlink()
         cls = self.MAV_CLASS
-        for name, ftype in zip(cls.fieldnames, cls.fieldtypes, strict=True):
+        for name, ftype, int_range in _wire_checks(cls):
             value = getattr(mav, name)
-            values = value if isinstance(value, list) else [value]
-            for v in values:
-                if ftype in _INT_RANGES:
-                    lo, hi = _INT_RANGES[ftype]
+            values = value if isinstance(value, list) else (value,)
+            if int_range is not None:
+                lo, hi = int_range
+                for v in values:
                     if not isinstance(v, int) or isinstance(v, bool) or not lo <= v <= hi:
                         raise EncodeError(
                             f"{cls.msgname}.{name} = {v!r} is not allowed: "
                             f"an integer in [{lo}, {hi}] ({ftype})"
                         )
-                elif ftype == "float" and (
-                    not isinstance(v, float | int) or (math.isfinite(v) and abs(v) > FLOAT32_MAX)
-                ):
-                    raise EncodeError(
-                        f"{cls.msgname}.{name} = {v!r} is not allowed: a float32 value"
-                    )
+            else:
+                for v in values:
+                    # out of the float32 range: finite values beyond ±FLOAT32_MAX
+                    if not isinstance(v, _NUMBER) or (
+                        not -FLOAT32_MAX <= v <= FLOAT32_MAX and math.isfinite(v)
+                    ):
+                        raise EncodeError(
+                            f"{cls.msgname}.{name} = {v!r} is not allowed: a float32 value"
+                        )
+
+
+WireChecks = tuple[tuple[str, str, tuple[int, int] | None], ...]
+_WIRE_CHECKS: dict[type[mavlink2.MAVLink_message], WireChecks] = {}
+
+
+def _wire_checks(mav_class: type[mavlink2.MAVLink_message]) -> WireChecks:
+    """(field, wire type, integer range or None for float32) of each checked field.
+
+    A constant of the pymavlink class (its field names and types never change), worked out
+    on its first encode instead of on every one. Other wire types (char arrays) are not
+    checked.
+    """
+    checks = _WIRE_CHECKS.get(mav_class)
+    if checks is None:
+        checks = tuple(
+            (name, ftype, _INT_RANGES.get(ftype))
+            for name, ftype in zip(mav_class.fieldnames, mav_class.fieldtypes, strict=True)
+            if ftype in _INT_RANGES or ftype == "float"
+        )
+        _WIRE_CHECKS[mav_class] = checks
+    return checks
 
 
 def f32(value: float) -> float:
