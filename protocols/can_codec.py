@@ -27,7 +27,7 @@ import functools
 import math
 import re
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, field, fields, replace
 from importlib.resources import as_file, files
 from typing import Any
 
@@ -80,8 +80,18 @@ def crc8_sae_j1850(data: bytes | bytearray | memoryview) -> int:
 def e2e_crc(data_id: int, body: bytes | bytearray) -> int:
     """E2E CRC of a frame: CRC-8 over the data id (low byte, high byte) then ``body``
     (the payload without its CRC byte, i.e. bytes 1..DLC−1)."""
+    return _e2e_crc_body(_e2e_seed(data_id), body)
+
+
+def _e2e_seed(data_id: int) -> int:
+    """CRC-8 state after the data id's two bytes (a constant of each message)."""
     crc = _CRC8_TABLE[CRC8_INIT ^ (data_id & 0xFF)]
-    crc = _CRC8_TABLE[crc ^ ((data_id >> 8) & 0xFF)]
+    return _CRC8_TABLE[crc ^ ((data_id >> 8) & 0xFF)]
+
+
+def _e2e_crc_body(seed: int, body: bytes | bytearray) -> int:
+    """The E2E CRC from the data id's CRC state ``seed`` and the frame body."""
+    crc = seed
     table = _CRC8_TABLE
     for b in body:
         crc = table[crc ^ b]
@@ -109,11 +119,11 @@ class SignalLayout:
     raw_max: int
     unit: str
     comment: str
+    # all ones over the signal's length (derived from ``length`` once: packing uses it)
+    mask: int = field(init=False, repr=False, compare=False)
 
-    @property
-    def mask(self) -> int:
-        """All ones over the signal's length."""
-        return (1 << self.length) - 1
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "mask", (1 << self.length) - 1)
 
     def from_raw(self, raw: int) -> float:
         """Physical value of a raw integer."""
@@ -148,6 +158,14 @@ class MessageLayout:
     receivers: tuple[str, ...]
     signals: tuple[SignalLayout, ...]  # payload signals, DBC order, CRC and counter excluded
     comment: str
+    # Derived once from the fields above (every frame packed or checked uses them):
+    # payload signal names in DBC order, and the E2E CRC state after the data id.
+    signal_names: tuple[str, ...] = field(init=False, repr=False, compare=False)
+    e2e_seed: int = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "signal_names", tuple(s.name for s in self.signals))
+        object.__setattr__(self, "e2e_seed", _e2e_seed(self.data_id))
 
     def signal(self, name: str) -> SignalLayout:
         """The payload signal called ``name``."""
@@ -157,11 +175,6 @@ class MessageLayout:
         raise EncodeError(
             f"signal {name!r} is not in {self.name}: allowed {[s.name for s in self.signals]}"
         )
-
-    @property
-    def signal_names(self) -> tuple[str, ...]:
-        """Payload signal names in DBC order."""
-        return tuple(s.name for s in self.signals)
 
     def pack(self, counter: int, raw: Sequence[int]) -> bytes:
         """Frame payload from the counter and raw values (DBC order); CRC filled in.
@@ -185,7 +198,7 @@ class MessageLayout:
                 )
             word |= (value & sig.mask) << sig.start
         body = word.to_bytes(self.dlc, "little")[1:]
-        return bytes((e2e_crc(self.data_id, body),)) + body
+        return bytes((_e2e_crc_body(self.e2e_seed, body),)) + body
 
     def unpack(self, data: bytes) -> tuple[int, ...]:
         """Raw values (DBC order, sign-extended) of a payload of this message's DLC."""
@@ -491,7 +504,7 @@ class CanReceiver:
             c.wrong_dlc += 1
             self.last_drop = f"{layout.name} DLC {len(data)}: {layout.dlc} expected"
             return None
-        if e2e_crc(layout.data_id, data[1:]) != data[0]:
+        if _e2e_crc_body(layout.e2e_seed, data[1:]) != data[0]:
             c.crc_error += 1
             self.last_drop = f"{layout.name} E2E CRC mismatch"
             return None
