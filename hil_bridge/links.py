@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import enum
 import heapq
+import operator
 from collections import deque
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
@@ -663,6 +664,18 @@ class EmulatedCanNode(CanPort):
         self._absorb(now_ns)
         return self._fifo.popleft() if self._fifo else None
 
+    def drain(self) -> list[CanFrame]:
+        """Every frame in the rx FIFO now, oldest first, and empty it.
+
+        The same frames as calling :meth:`recv` until None (nothing arrives while the
+        FIFO is read at one instant), with one bus update instead of one per frame.
+        """
+        now_ns = self.bus._advance_to_now()
+        self._absorb(now_ns)
+        frames = list(self._fifo)
+        self._fifo.clear()
+        return frames
+
     def pending_rx(self) -> int:
         """Frames waiting in the rx FIFO now."""
         now_ns = self.bus._advance_to_now()
@@ -680,7 +693,7 @@ class EmulatedCanNode(CanPort):
         return self.filters is None or any(f.accepts(arbitration_id) for f in self.filters)
 
     def _deliver(self, arrival_ns: int, seq: int, frame: CanFrame) -> None:
-        if not self._accepts(frame.arbitration_id):
+        if self.filters is not None and not self._accepts(frame.arbitration_id):
             self.rx_filtered += 1
             return
         heapq.heappush(self._inflight, (arrival_ns, seq, frame))
@@ -716,6 +729,8 @@ class TrafficSource:
 
 
 _INF = 1 << 62
+# Arbitration: the lowest identifier wins; equal identifiers, the one queued first.
+_arbitration_order = operator.attrgetter("arbitration_id", "seq")
 
 
 class EmulatedCanBus:
@@ -766,6 +781,7 @@ class EmulatedCanBus:
         self._frames: list[BusFrame] = []
         self._seq = 0
         self._busy_ns = 0
+        self._advanced_ns = -1  # [ns] time of the last _advance (see _advance_to_now)
         self._frame_ns = [can_frame_time_ns(n, self.bitrate) for n in range(CAN_MAX_DLC + 1)]
         self._frame_bits = [can_frame_bits(n) for n in range(CAN_MAX_DLC + 1)]
 
@@ -880,19 +896,28 @@ class EmulatedCanBus:
             )
         self._last_us = t
         now_ns = t * NS_PER_US
-        self._advance(now_ns)
+        # A second pass at the same instant has nothing to do, whatever was sent or
+        # attached since: frames queued and sources added at t_ns arbitrate or emit
+        # strictly after t_ns (see _advance), and every completion ≤ t_ns is already done.
+        if now_ns != self._advanced_ns:
+            self._advance(now_ns)
+            self._advanced_ns = now_ns
         return now_ns
 
     def _advance(self, t_ns: int) -> None:
         # Events strictly before t_ns are final: completions at t_ns too (a frame ending
         # exactly now is readable now), but source emissions and arbitration at exactly
         # t_ns wait, so that frames sent by nodes at t_ns can still join that arbitration.
+        pending = self._pending
         while True:
-            t_done = self._busy.end_ns if self._busy is not None else _INF
-            t_src = min((s.next_ns for s in self._sources), default=_INF)
+            busy = self._busy
+            t_done = busy.end_ns if busy is not None else _INF
+            t_src = min(s.next_ns for s in self._sources) if self._sources else _INF
             t_arb = _INF
-            if self._busy is None and self._pending:
-                t_arb = max(self._idle_since_ns, min(p.enqueue_ns for p in self._pending))
+            if busy is None and pending:
+                # pending is in queue order (nodes queue at the current time, sources emit
+                # in time order): its first request is the earliest queued
+                t_arb = max(self._idle_since_ns, pending[0].enqueue_ns)
             if t_done <= t_ns and t_done <= t_src:
                 self._complete()
             elif t_src < t_ns and t_src <= t_arb:
@@ -910,8 +935,7 @@ class EmulatedCanBus:
                 src.next_ns += src.period_ns
 
     def _start(self, t_arb: int) -> None:
-        eligible = [p for p in self._pending if p.enqueue_ns <= t_arb]
-        win = min(eligible, key=lambda p: (p.arbitration_id, p.seq))
+        win = min((p for p in self._pending if p.enqueue_ns <= t_arb), key=_arbitration_order)
         self._pending.remove(win)
         dlc = len(win.data)
         bits = self._frame_bits[dlc]
@@ -938,7 +962,8 @@ class EmulatedCanBus:
         delay_ns = 0
         copies = 1
         applied: list[str] = []
-        probe = BusFrame(start_ns, end_ns, req.node.name, req.arbitration_id, data, bits)
+        if self._faults:  # the frame as the fault conditions see it
+            probe = BusFrame(start_ns, end_ns, req.node.name, req.arbitration_id, data, bits)
         for handle in self._faults:
             if not handle.active or not self._selects(handle, probe):
                 continue

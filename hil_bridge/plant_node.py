@@ -16,12 +16,14 @@ often the node is polled.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
 from firmware_py.signals import CONTROL_PERIOD_US
 from firmware_py.stm32.hal import CanPort
+from hil_bridge.links import EmulatedCanNode
 from protocols.can_codec import CanReceiver, CanTransmitter, merge_pwm
+from protocols.frames import CanFrame
 from sim_plant.dynamics import PlantState
 from sim_plant.plant import Plant
 from sim_plant.sensors import DepthSensor, Imu, PositionFix
@@ -98,9 +100,16 @@ class PlantNode:
         else:
             self.plant.step_pwm(self.pulses, dt)
 
+    def _arrived_frames(self) -> Iterable[CanFrame]:
+        """The actuator node's rx FIFO, oldest first, emptied."""
+        port = self.act_port
+        if isinstance(port, EmulatedCanNode):
+            return port.drain()  # one bus update for the whole FIFO
+        return iter(port.recv, None)
+
     def _apply_frames(self) -> None:
         h = self.plant.substep_us
-        while (frame := self.act_port.recv()) is not None:
+        for frame in self._arrived_frames():
             d = self.rx.feed(frame)
             if d is None:
                 continue
