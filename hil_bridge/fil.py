@@ -30,8 +30,8 @@ from typing import Any
 import numpy as np
 
 from firmware_py.jetson.node import JetsonNode
-from firmware_py.reference.backstepping import Pose, body_errors
-from firmware_py.signals import CONTROL_PERIOD_S, CONTROL_PERIOD_US
+from firmware_py.reference.backstepping import BodyErrors, Pose, body_errors
+from firmware_py.signals import CONTROL_PERIOD_S, CONTROL_PERIOD_US, Reference
 from firmware_py.stm32.app import AppConfig, FirmwareApp, State, TickReport
 from firmware_py.stm32.hal import Hal
 from firmware_py.tick import TickFirmware
@@ -171,13 +171,15 @@ def _record_fields(rec: Any) -> dict[str, Any]:
 
 @dataclass(frozen=True, slots=True)
 class TickSample:
-    """One tick's plant truth (at the sensor instant) and the firmware's report."""
+    """One tick's plant truth (at the sensor instant), reference and firmware report."""
 
     k: int
     t_us: int  # [µs] sensor instant t_k
     state: Any  # PlantState
     tau_act: tuple[float, float, float]  # τ acting on the plant at t_k
     report: TickReport
+    ref: Reference  # the planner's reference for t_k
+    errors: BodyErrors  # Eq. 15 body-frame errors of the truth against ``ref``
 
 
 @dataclass
@@ -365,7 +367,12 @@ def run(
 
     def plant_task(now: int) -> None:
         s = fil.plant_node.sample(now)
-        truth[now] = (s, fil.plant_node.tau_acting())
+        # The Jetson sent the reference for this instant one tick ago: the planner is pure,
+        # so that sample is the one the planner gives for now (computed again after an
+        # outage, when the Jetson sent none).
+        sent = fil.jetson.reference_sent
+        ref = sent if sent is not None and sent.t_us == now else fil.planner.reference(now)
+        truth[now] = (s, fil.plant_node.tau_acting(), ref)
 
     def jetson_task(now: int) -> None:
         if outage and outage[0] * 1e6 <= now < outage[1] * 1e6:
@@ -386,8 +393,9 @@ def run(
             fil.plant_node.mark_started()
         fil.reports.append(report)
         t_k = now - stm32_phase
-        s, tau_act = truth.pop(t_k)
-        sample = TickSample(k, t_k, s, tau_act, report)
+        s, tau_act, ref = truth.pop(t_k)
+        errors = body_errors(Pose(ref.x, ref.y, ref.z, ref.theta), Pose(s.x, s.y, s.z, s.theta))
+        sample = TickSample(k, t_k, s, tau_act, report, ref, errors)
         _fill_row(fil, ts, sample)
         if rec is not None:
             _record_tick(fil, rec, candump, sample)
@@ -447,20 +455,20 @@ def rx_hook_install(fil: Fil, tlog: TlogWriter | None) -> None:
 
 
 def _fill_row(fil: Fil, ts: TimeSeries, sample: TickSample) -> None:
-    k, t_us, s, tau_act, report = (
+    k, t_us, s, tau_act, report, ref, e = (
         sample.k,
         sample.t_us,
         sample.state,
         sample.tau_act,
         sample.report,
+        sample.ref,
+        sample.errors,
     )
-    ref = fil.planner.reference(t_us)
     row = ts.data[k]
     c = ts.index
     row[c["t_s"]] = t_us * 1e-6
     row[c["x"] : c["x"] + 7] = (s.x, s.y, s.z, s.theta, s.u, s.r, s.w)
     row[c["x_r"] : c["x_r"] + 7] = (ref.x, ref.y, ref.z, ref.theta, ref.u, ref.r, ref.w)
-    e = body_errors(Pose(ref.x, ref.y, ref.z, ref.theta), Pose(s.x, s.y, s.z, s.theta))
     row[c["x_e"] : c["x_e"] + 4] = (e.x_e, e.y_e, e.z_e, e.theta_e)
     res = report.result
     if res is not None:
@@ -491,15 +499,16 @@ def _fill_row(fil: Fil, ts: TimeSeries, sample: TickSample) -> None:
 def _record_tick(
     fil: Fil, rec: Recorder, candump: CandumpWriter | None, sample: TickSample
 ) -> None:
-    k, t_us, s, tau_act, report = (
+    k, t_us, s, tau_act, report, ref, e = (
         sample.k,
         sample.t_us,
         sample.state,
         sample.tau_act,
         sample.report,
+        sample.ref,
+        sample.errors,
     )
     t_ns = report.t_us * 1000
-    ref = fil.planner.reference(t_us)
     res = report.result
     fw: dict[str, Any] = {}
     if res is not None:
@@ -522,17 +531,10 @@ def _record_tick(
                 "w": ref.w,
             },
             "errors": {
-                name: float(v)
-                for name, v in zip(
-                    ("x_e", "y_e", "z_e", "theta_e"),
-                    (
-                        body_errors(
-                            Pose(ref.x, ref.y, ref.z, ref.theta), Pose(s.x, s.y, s.z, s.theta)
-                        ).__getattribute__(n)
-                        for n in ("x_e", "y_e", "z_e", "theta_e")
-                    ),
-                    strict=True,
-                )
+                "x_e": float(e.x_e),
+                "y_e": float(e.y_e),
+                "z_e": float(e.z_e),
+                "theta_e": float(e.theta_e),
             },
             "firmware": fw,
             "ages_us": dict(zip(("reference", "fix", "yaw", "depth"), report.ages_us, strict=True)),

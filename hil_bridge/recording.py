@@ -66,6 +66,8 @@ _COMPRESSION = {
 }
 # What a truncated or damaged file can raise while its records are parsed.
 _DAMAGE = (McapError, struct.error, ValueError, zstandard.ZstdError)
+# Compact JSON of a message; built once (json.dumps would build one per call). Stateless.
+_MESSAGE_JSON = json.JSONEncoder(separators=(",", ":"), allow_nan=False)
 
 
 def b64(data: bytes) -> str:
@@ -273,7 +275,7 @@ class Recorder:
             )
         _check_t_ns(t_ns)
         try:
-            data = json.dumps(message, separators=(",", ":"), allow_nan=False).encode("utf-8")
+            data = _MESSAGE_JSON.encode(message).encode("utf-8")
         except (TypeError, ValueError) as exc:
             raise RecordingError(f"message on {topic!r} cannot be written as JSON: {exc}") from exc
         seq = self._sequence[channel_id]

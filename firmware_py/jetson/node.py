@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from pymavlink.dialects.v20 import common as mavlink2
 
 from firmware_py.jetson.planner import Planner
-from firmware_py.signals import CONTROL_PERIOD_US
+from firmware_py.signals import CONTROL_PERIOD_US, Reference
 from firmware_py.stm32.hal import Clock, SerialPort
 from protocols.mavlink_codec import (
     STM32_COMPONENT_ID,
@@ -88,6 +88,8 @@ class JetsonNode:
         self.stats = JetsonStats()
         self.latest: dict[str, MavMessage] = {}
         self.fix: PositionFix | None = None
+        # the planner's sample the last tick sent (valid at that tick + 20 ms), or None
+        self.reference_sent: Reference | None = None
         self._fix_sent_us: int | None = None
         self._tick = 0
         self._last_command_tick = -COMMAND_RETRY_TICKS
@@ -108,6 +110,7 @@ class JetsonNode:
         self._receive()
         frames: list[bytes] = []
         ref = self.planner.reference(now + CONTROL_PERIOD_US)
+        self.reference_sent = ref
         setpoint = ReferenceSetpoint(
             ref.t_us, ref.x, ref.y, ref.z, ref.vx, ref.vy, ref.vz, ref.ax, ref.ay, ref.az,
             ref.theta, ref.r,

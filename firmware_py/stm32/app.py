@@ -138,9 +138,13 @@ class TickReport:
     can_rx_frames: int
 
 
+# The failsafe frame of the default PWM map: a const table in flash (an immutable tuple).
+FAILSAFE_PULSES: tuple[int, ...] = failsafe_frame(PwmParams())
+
+
 def failsafe_pulses() -> tuple[int, ...]:
     """ESCs neutral (zero thrust), ankles at 0 rad, hips, knees and shells in their pose."""
-    return failsafe_frame(PwmParams())
+    return FAILSAFE_PULSES
 
 
 def reference_from_wire(msg: PositionTargetLocalNed) -> Reference:
@@ -177,11 +181,16 @@ class FirmwareApp:
         self.tx: MavlinkEncoder = stm32_encoder(signing=self.config.signing, signed_messages=signed)
         self.can_rx = CanReceiver(accept=("IMU_YAW", "DEPTH", "ACT_HB", "IMU_HB", "DEPTH_HB"))
         self.can_tx = CanTransmitter()
-        self.schedule = [
+        # the telemetry schedule, fixed at start-up (a const table in the C firmware)
+        self.schedule = tuple(
             e
             for e in budget.schedule(self.config.telemetry_profile)
             if e.direction.value == "stm32_to_jetson"
-        ]
+        )
+        # its rows as the tick loop reads them: (key, event, period [ticks], phase [tick])
+        self._telemetry_table = tuple(
+            (e.key, e.event, e.period_ticks, e.phase_tick) for e in self.schedule
+        )
         self.state = State.BOOT
         self.counters = AppCounters()
         self.control: TickFirmware | None = None
@@ -382,14 +391,14 @@ class FirmwareApp:
     def _telemetry(self, now: int, result: TickResult | None) -> None:
         k = self.tick_index
         frames: list[bytes] = []
-        for entry in self.schedule:
-            if entry.key == budget.COMMAND_ACK:
+        for key, event, period, phase in self._telemetry_table:
+            if key == budget.COMMAND_ACK:
                 while self.pending_acks:
                     frames.append(self.tx.encode(self.pending_acks.pop(0), now))
                 continue
-            if entry.event or k % entry.period_ticks != entry.phase_tick:
+            if event or k % period != phase:
                 continue
-            frames.extend(self._encode(entry.key, now, result))
+            frames.extend(self._encode(key, now, result))
         data = b"".join(frames)
         if data:
             sent = self.uart.write(data)
