@@ -699,8 +699,9 @@ class EmulatedCanNode(CanPort):
         heapq.heappush(self._inflight, (arrival_ns, seq, frame))
 
     def _absorb(self, now_ns: int) -> None:
-        # Nothing leaves the FIFO between two calls into this node, so moving the frames
-        # that arrived meanwhile now, in arrival order, gives the exact overrun count.
+        # Nothing leaves the FIFO between two calls into this node (or bus updates), so
+        # moving the frames that arrived meanwhile now, in arrival order, gives the exact
+        # overrun count.
         inflight = self._inflight
         while inflight and inflight[0][0] <= now_ns:
             _, _, frame = heapq.heappop(inflight)
@@ -902,6 +903,11 @@ class EmulatedCanBus:
         if now_ns != self._advanced_ns:
             self._advance(now_ns)
             self._advanced_ns = now_ns
+            # Frames that have arrived go into every rx FIFO now rather than at each node's
+            # next read: nothing leaves a FIFO in between, so its contents and overrun count
+            # are the same, and a node that never reads keeps no growing backlog.
+            for node in self._nodes.values():
+                node._absorb(now_ns)
         return now_ns
 
     def _advance(self, t_ns: int) -> None:
