@@ -14,7 +14,7 @@ record of the truncated file into a new, valid one.
 
 from __future__ import annotations
 
-import base64
+import binascii
 import importlib
 import json
 import os
@@ -72,7 +72,7 @@ _MESSAGE_JSON = json.JSONEncoder(separators=(",", ":"), allow_nan=False)
 
 def b64(data: bytes) -> str:
     """Binary payload as the base64 text a ``contentEncoding: base64`` field holds."""
-    return base64.b64encode(data).decode("ascii")
+    return binascii.b2a_base64(data, newline=False).decode("ascii")  # = base64.b64encode
 
 
 def bytes_field(description: str) -> dict[str, str]:
