@@ -592,7 +592,7 @@ class InjectedFault:
         self.active = False
 
 
-@dataclass(slots=True)
+@dataclass(slots=True, eq=False)  # one queued frame: identity is its equality
 class _TxRequest:
     enqueue_ns: int
     seq: int
@@ -773,6 +773,7 @@ class EmulatedCanBus:
         self._log_frames = log_frames
         self._last_us = clock.micros()
         self._nodes: dict[str, EmulatedCanNode] = {}
+        self._receivers: list[EmulatedCanNode] = []  # the nodes with an rx FIFO, attach order
         self._pending: list[_TxRequest] = []
         self._busy: _InFlight | None = None
         self._idle_since_ns = 0
@@ -871,6 +872,8 @@ class EmulatedCanBus:
             receives=receives,
         )
         self._nodes[name] = node
+        if receives:
+            self._receivers.append(node)
         return node
 
     def inject(self, fault: CanFault) -> InjectedFault:
@@ -906,7 +909,7 @@ class EmulatedCanBus:
             # Frames that have arrived go into every rx FIFO now rather than at each node's
             # next read: nothing leaves a FIFO in between, so its contents and overrun count
             # are the same, and a node that never reads keeps no growing backlog.
-            for node in self._nodes.values():
+            for node in self._receivers:
                 node._absorb(now_ns)
         return now_ns
 
@@ -967,9 +970,34 @@ class EmulatedCanBus:
         data = req.data
         delay_ns = 0
         copies = 1
+        applied: tuple[str, ...] = ()
+        if self._faults:
+            data, delay_ns, copies, applied = self._apply_faults(req, start_ns, end_ns, bits)
+        arrival = end_ns + self._latency_ns + delay_ns
+        if copies:
+            frame = CanFrame(_ceil_div(arrival, NS_PER_US), req.arbitration_id, data)
+            sender = req.node
+            for node in self._receivers:
+                if node is sender:
+                    continue
+                for _ in range(copies):
+                    node._deliver(arrival, self._seq, frame)
+                    self._seq += 1
+        if self._log_frames:
+            self._frames.append(
+                BusFrame(start_ns, end_ns, req.node.name, req.arbitration_id, data, bits, applied)
+            )
+
+    def _apply_faults(
+        self, req: _TxRequest, start_ns: int, end_ns: int, bits: int
+    ) -> tuple[bytes, int, int, tuple[str, ...]]:
+        """The armed faults on one completed frame: (payload as delivered, extra delay [ns],
+        copies delivered, kinds applied in order)."""
+        data = req.data
+        delay_ns = 0
+        copies = 1
         applied: list[str] = []
-        if self._faults:  # the frame as the fault conditions see it
-            probe = BusFrame(start_ns, end_ns, req.node.name, req.arbitration_id, data, bits)
+        probe = BusFrame(start_ns, end_ns, req.node.name, req.arbitration_id, data, bits)
         for handle in self._faults:
             if not handle.active or not self._selects(handle, probe):
                 continue
@@ -990,21 +1018,7 @@ class EmulatedCanBus:
                 delay_ns += fault.delay_us * NS_PER_US
             else:
                 copies = 2
-        arrival = end_ns + self._latency_ns + delay_ns
-        if copies:
-            frame = CanFrame(_ceil_div(arrival, NS_PER_US), req.arbitration_id, data)
-            for node in self._nodes.values():
-                if node is req.node or not node.receives:
-                    continue
-                for _ in range(copies):
-                    node._deliver(arrival, self._seq, frame)
-                    self._seq += 1
-        if self._log_frames:
-            self._frames.append(
-                BusFrame(
-                    start_ns, end_ns, req.node.name, req.arbitration_id, data, bits, tuple(applied)
-                )
-            )
+        return data, delay_ns, copies, tuple(applied)
 
     def _selects(self, handle: InjectedFault, frame: BusFrame) -> bool:
         f = handle.fault

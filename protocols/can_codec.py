@@ -448,6 +448,9 @@ class CanRxCounters:
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
+_RX_COUNTER_NAMES = tuple(f.name for f in fields(CanRxCounters))  # in field order
+
+
 class CanReceiver:
     """Per-id E2E receiver of one node; pure (no I/O).
 
@@ -477,11 +480,9 @@ class CanReceiver:
 
     def totals(self) -> CanRxCounters:
         """Counters summed over every accepted id (unknown_id / filtered are separate)."""
-        total = CanRxCounters()
-        for c in self._c.values():
-            for f in fields(c):
-                setattr(total, f.name, getattr(total, f.name) + getattr(c, f.name))
-        return total
+        return CanRxCounters(
+            *(sum(getattr(c, name) for c in self._c.values()) for name in _RX_COUNTER_NAMES)
+        )
 
     def feed(self, frame: CanFrame) -> DecodedCanFrame | None:
         """Check one received frame; the decoded frame, or None when dropped/filtered."""
