@@ -381,6 +381,8 @@ def run(
 
     def stm32_task(now: int) -> None:
         k = (now - stm32_phase) // CONTROL_PERIOD_US
+        if k >= n_ticks:
+            return  # the tail of the run only lets the last tick's frames finish
         if stop_after is not None and now >= stop_after * 1e6:
             raise RuntimeError(f"run stopped at t = {now / 1e6:g} s (faults.stop_after_s)")
         io = fil.io

@@ -90,6 +90,8 @@ FORCE_FRAC_BITS = FORCE_FRAC  # Q8.23 forces [N] inside the allocator and for F 
 GAMMA_FRAC_BITS = ANGLE_FRAC_BITS  # Q9.22 ankle angles [rad], the firmware's angle format
 FLOAT_BISECT_STEPS = 48  # bisection steps on a circle-limited piece (float): width 2^-48 · 3.8 N
 Q_BISECT_STEPS = 27  # bisection steps (fixed point): 3.8 N · 2^23 < 2^27 LSB → 1 LSB
+FLUSH_TO_ZERO_N = 1e-300  # [N, N·m] flushed to 0: subnormals start at 2.2e-308; a margin for
+# the halvings and sums of the allocation
 FLOAT_TIE_N = 1e-12  # [N] capacities closer than this are a tie (flat pieces of H)
 Q_TIE_LSB = 3  # [Q8.23 LSB] the same in fixed point (two rounded products per capacity)
 
@@ -254,6 +256,11 @@ def allocate(
     for name, val in (("tau_u", tau_u), ("tau_w", tau_w), ("tau_r", tau_r)):
         if isinstance(val, bool) or not isinstance(val, numbers.Real) or not math.isfinite(val):
             raise ParameterError(name, val, "a finite number (τu, τw [N], τr [N·m])")
+    # flush to zero, as the M4's FPU in flush-to-zero mode does: a (near-)subnormal command
+    # has lost the relative precision that the tan(π/6) tilt limit is checked with
+    tau_u, tau_w, tau_r = (
+        0.0 if abs(v) < FLUSH_TO_ZERO_N else float(v) for v in (tau_u, tau_w, tau_r)
+    )
     fm4 = 4.0 * p.thrust_max_n
     m_cmd = tau_r / p.lever_arm_m  # m = τr / l [N]
     m = min(max(m_cmd, -fm4), fm4)  # stage 1: yaw

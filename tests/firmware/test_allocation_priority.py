@@ -61,7 +61,10 @@ def _check_priority(tu: float, tw: float, tr: float, p: AllocParams = P) -> None
     elif h1 > best - eps + TOL:  # 2. within the slack at the commanded surge: keep surge
         assert kept and abs(wa) == pytest.approx(h1, abs=TOL)
     elif h1 < best - eps - TOL:  # 2. otherwise heave gets best - ε, and surge gives way
-        assert not kept and abs(wa) == pytest.approx(best - eps, abs=TOL)
+        # surge gives way; for a heave of h it gives up about h²/(2 Fm), which is below
+        # TOL (so counted as "kept") when h < sqrt(2 Fm TOL) ≈ 6e-5 N
+        below_tol = (best - eps) ** 2 / (2 * FM) <= TOL
+        assert (below_tol or not kept) and abs(wa) == pytest.approx(best - eps, abs=TOL)
     # 3. surge: no admissible point closer to the command reaches the achieved heave
     closer = s > abs(ua) + TOL
     assert not np.any(h[closer] > abs(wa) + TOL)
