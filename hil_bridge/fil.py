@@ -19,6 +19,7 @@ recording.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import hashlib
 import json
 import time
@@ -150,22 +151,34 @@ CAN_TICK_SCHEMA = {
     },
 }
 DECODED_SCHEMA = {
-    "title": "tasr.DecodedFrame",
+    "title": "tasr.DecodedFramesOfTick",
     "type": "object",
-    "description": "A frame that passed every check, decoded (MAVLink record or CAN raw signals)",
+    "description": "The frames that passed every receiver check in one tick, decoded: MAVLink "
+    "records (NED, MAVLink units) or CAN raw signal values",
     "properties": {
-        "link": {"type": "string"},
-        "name": {"type": "string"},
-        "fields": {"type": "object"},
+        "tick": {"type": "integer"},
+        "frames": {
+            "type": "array",
+            "items": {
+                "type": "object",
+                "properties": {
+                    "t_us": {"type": "integer"},
+                    "link": {"type": "string"},
+                    "name": {"type": "string"},
+                    "fields": {"type": "object"},
+                },
+            },
+        },
     },
 }
 
 
 def _record_fields(rec: Any) -> dict[str, Any]:
+    """A dataclass record's fields as a JSON-ready dict (ClassVars excluded)."""
     out: dict[str, Any] = {}
-    for name in getattr(rec, "__dataclass_fields__", {}):
-        v = getattr(rec, name)
-        out[name] = list(v) if isinstance(v, tuple) else v
+    for f in dataclasses.fields(rec):
+        v = getattr(rec, f.name)
+        out[f.name] = list(v) if isinstance(v, tuple) else v
     return out
 
 
@@ -209,6 +222,8 @@ class Fil:
     compute_us: list[float] = field(default_factory=list)
     nominal: Any = None  # the controller's nominal model (for the true lumped disturbance)
     gcs: GcsEndpoint | None = None
+    decoded_mavlink: list[dict[str, Any]] = field(default_factory=list)  # this tick's
+    decoded_can: list[dict[str, Any]] = field(default_factory=list)
 
 
 def build(scn: Scenario) -> Fil:
@@ -440,20 +455,48 @@ def run(
 
 
 def rx_hook_install(fil: Fil, tlog: TlogWriter | None) -> None:
-    """Log every MAVLink frame that passes either receiver into the tlog (receive time)."""
+    """Tap the receivers: every MAVLink frame that passes goes to the tlog (receive time),
+    and every decoded MAVLink record and CAN frame to the tick's /mavlink/decoded and
+    /can/decoded messages."""
     if tlog is None:
         return
     clock = fil.sched.clock
-    for receiver in (fil.app.rx, fil.jetson.rx):
+    for link, receiver in (("jetson_to_stm32", fil.app.rx), ("stm32_to_jetson", fil.jetson.rx)):
         feed = receiver.feed
 
-        def logged(data: bytes, _feed: Any = feed) -> Any:
+        def logged(data: bytes, _feed: Any = feed, _link: str = link) -> Any:
             out = _feed(data)
+            now = clock.micros()
             for r in out:
-                tlog.write(clock.micros(), r.frame)
+                tlog.write(now, r.frame)
+                fil.decoded_mavlink.append(
+                    {
+                        "t_us": now,
+                        "link": _link,
+                        "name": r.message.msg_name(),
+                        "fields": _record_fields(r.message),
+                    }
+                )
             return out
 
         receiver.feed = logged  # type: ignore[method-assign]
+    for node, can_rx in (("stm32", fil.app.can_rx), ("act", fil.plant_node.rx)):
+        can_feed = can_rx.feed
+
+        def can_logged(frame: Any, _feed: Any = can_feed, _node: str = node) -> Any:
+            d = _feed(frame)
+            if d is not None:
+                fil.decoded_can.append(
+                    {
+                        "t_us": d.timestamp_us,
+                        "link": f"can:{_node}",
+                        "name": d.name,
+                        "fields": dict(d.raw),
+                    }
+                )
+            return d
+
+        can_rx.feed = can_logged  # type: ignore[method-assign]
 
 
 def _fill_row(fil: Fil, ts: TimeSeries, sample: TickSample) -> None:
@@ -545,6 +588,13 @@ def _record_tick(
         },
     )
     rec.write("/stm32/io", t_ns, row.to_json())
+    for topic, decoded in (
+        ("/mavlink/decoded", fil.decoded_mavlink),
+        ("/can/decoded", fil.decoded_can),
+    ):
+        if decoded:
+            rec.write(topic, t_ns, {"tick": k, "frames": list(decoded)})
+            decoded.clear()
     for chunk in fil.uart.a_to_b.drain_chunks():
         rec.write(
             "/uart/jetson_to_stm32", chunk.t_us * 1000, uart_chunk_message(chunk, "jetson_to_stm32")
