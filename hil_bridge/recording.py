@@ -34,6 +34,7 @@ from mcap.records import Channel, DataEnd, Footer, Header, Message, Metadata, Sc
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
+from hil_bridge.closing import ClosesOnExit
 from hil_bridge.errors import RecordingError, RecordingInterrupted
 from hil_bridge.links import BusFrame, UartChunk
 
@@ -540,7 +541,7 @@ def _logformats() -> Any:
     return importlib.import_module("protocols.logformats")
 
 
-class TlogWriter:
+class TlogWriter(ClosesOnExit):
     """MAVLink telemetry log: each record is an 8-byte big-endian µs time + the raw frame.
 
     The record layout comes from ``protocols.logformats.tlog_record`` (imported when the
@@ -562,19 +563,8 @@ class TlogWriter:
         """Flush and close the file. Idempotent."""
         self._file.close()
 
-    def __enter__(self) -> Self:
-        return self
 
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
-
-
-class CandumpWriter:
+class CandumpWriter(ClosesOnExit):
     """candump ``.log`` file (``(secs.usecs) can0 123#DEADBEEF``) of a run, simulated time.
 
     Lines come from ``protocols.logformats.candump_line`` (imported when the writer is
@@ -597,14 +587,3 @@ class CandumpWriter:
     def close(self) -> None:
         """Flush and close the file. Idempotent."""
         self._file.close()
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()

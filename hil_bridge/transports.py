@@ -40,6 +40,7 @@ import can
 import serial
 
 from firmware_py.stm32.hal import CanPort, Clock, SerialPort
+from hil_bridge.closing import ClosesOnExit
 from hil_bridge.errors import (
     BackendError,
     FrameError,
@@ -304,7 +305,7 @@ class PySerialPort(SerialPort):
         self._port.close()
 
 
-class PtySerialPair:
+class PtySerialPair(ClosesOnExit):
     """A pty pair standing for one UART cable between two programs.
 
     Both ends are put in raw mode with ``TCSANOW`` (``TCSAFLUSH`` would discard pending
@@ -357,24 +358,13 @@ class PtySerialPair:
         self.release_slave_hold()
         self.master.close()
 
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
-
 
 # ---------------------------------------------------------------------------------------
 # CAN: python-can HAL
 # ---------------------------------------------------------------------------------------
 
 
-class PythonCanPort(CanPort):
+class PythonCanPort(CanPort, ClosesOnExit):
     """The HAL over any python-can bus (socketcand, socketcan, virtual, …).
 
     ``send`` returns False (counted in ``tx_full``) when the interface reports its
@@ -446,17 +436,6 @@ class PythonCanPort(CanPort):
     def close(self) -> None:
         """Shut the python-can bus down."""
         self.bus.shutdown()
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
 
 
 # ---------------------------------------------------------------------------------------

@@ -90,7 +90,11 @@ def test_forged_far_future_frame_does_not_lock_out_the_genuine_sender() -> None:
     assert rx.counters.bad_signature == 1 and rx.counters.replayed == 0
 
 
-@pytest.mark.skipif(pymavlink.__version__ != "2.4.50", reason="documents the 2.4.50 defect")
+@pytest.mark.skipif(
+    pymavlink.__version__ != "2.4.50",
+    reason="pins the pymavlink 2.4.50 signing defect that our receiver works around (issue "
+    "4, the links); another version may have fixed it, and this check then has no subject",
+)
 def test_pymavlink_2_4_50_is_locked_out_by_the_same_forgery() -> None:
     # Why the receiver verifies the signature itself: pymavlink stores the forged
     # timestamp before checking the signature, then refuses the genuine frames.
