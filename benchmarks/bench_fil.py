@@ -17,7 +17,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from hil_bridge import fil, scenario
+from hil_bridge import config
+from hil_bridge.modes import lockstep
 
 # (label, file substring, function name) of the cumulative times to report
 PARTS = (
@@ -34,10 +35,10 @@ PARTS = (
 )
 
 
-def _run(scn: scenario.Scenario, record: bool) -> float:
+def _run(scn: config.Config, record: bool) -> float:
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        fil.run(scn, None, Path(tmp) if record else None)
+        lockstep.run(scn, None, Path(tmp) if record else None)
         return time.perf_counter() - t0
 
 
@@ -48,14 +49,14 @@ def main() -> None:
     ap.add_argument("--no-record", action="store_true")
     ap.add_argument("--set", dest="overrides", action="append", default=[])
     args = ap.parse_args()
-    scn = scenario.load("spiral").with_overrides(["output.figures=false", *args.overrides])
-    duration = scn["duration_s"]
+    scn = config.load("spiral").with_overrides(["output.figures=false", *args.overrides])
+    duration = scn.duration_s
     record = not args.no_record
     walls = [_run(scn, record) for _ in range(args.runs)]
     wall = statistics.median(walls)
     print(
-        f"FIL lockstep spiral, {duration:g} s simulated, firmware={scn['firmware']}, "
-        f"actuators={scn['actuators']}, recording {'on' if record else 'off'}"
+        f"FIL lockstep spiral, {duration:g} s simulated, firmware={scn.firmware}, "
+        f"actuators={scn.actuators}, recording {'on' if record else 'off'}"
     )
     print(
         f"wall: median {wall:.2f} s of {args.runs} (min {min(walls):.2f}, max "
@@ -64,7 +65,7 @@ def main() -> None:
     prof = cProfile.Profile()
     with tempfile.TemporaryDirectory() as tmp:
         prof.enable()
-        fil.run(scn, None, Path(tmp) if record else None)
+        lockstep.run(scn, None, Path(tmp) if record else None)
         prof.disable()
     stats = pstats.Stats(prof)
     total = sum(v[2] for v in stats.stats.values() if v)  # type: ignore[attr-defined]

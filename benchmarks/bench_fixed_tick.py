@@ -30,7 +30,9 @@ from firmware_py.stm32 import control_q, leso_q, td_q
 from firmware_py.stm32.binding import FixedControlLaw, measurement_q, params_q, reference_q
 from firmware_py.stm32.control_q import ControlStateQ, tick_q
 from firmware_py.tick import FloatFirmware
-from hil_bridge import closed_loop, reproduce, scenario
+from hil_bridge import config
+from hil_bridge.commands import reproduce
+from hil_bridge.modes import inprocess
 
 CPU_HZ = 168e6  # [Hz] STM32F4 core clock
 TICK_S = 0.02  # [s] control period
@@ -55,8 +57,8 @@ GLUE_FACTOR = 2.0  # loads, stores, moves and branches of the glue code around t
 
 def recorded_spiral() -> list[tuple[Measurement, Reference]]:
     """Inputs of the 100 s spiral at β = 5 (float closed loop, ideal sensors)."""
-    scn = scenario.load("spiral").with_overrides(["beta=5", "output.figures=false"])
-    return reproduce.recorded_inputs(closed_loop.run(scn))
+    scn = config.load("spiral").with_overrides(["beta=5", "output.figures=false"])
+    return reproduce.recorded_inputs(inprocess.run(scn))
 
 
 def best(fn: Callable[[], None], repeat: int) -> float:
@@ -159,11 +161,11 @@ def main() -> int:
         t = time_ticks(inputs, kind, args.repeat)
         print(f"{kind.value:14s} {t['core']:13.1f} {t['binding']:16.1f} {t['float']:14.1f}")
 
-    scn = scenario.load("spiral").with_overrides(
+    scn = config.load("spiral").with_overrides(
         ["beta=5", "firmware=fixed", "output.figures=false"]
     )
-    res = closed_loop.run(scn)
-    dur = res.summary["duration_s"]
+    res = inprocess.run(scn)
+    dur = res.summary.as_dict()["duration_s"]
     print(
         f"\nclosed loop, firmware = fixed (plant included): {res.wall_s:.2f} s wall for "
         f"{dur:.0f} s simulated = {dur / res.wall_s:.0f}× real time"

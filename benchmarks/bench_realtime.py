@@ -15,7 +15,8 @@ import argparse
 import os
 from typing import Any
 
-from hil_bridge import realtime, scenario
+from hil_bridge import config
+from hil_bridge.modes import realtime
 
 
 def _fmt(d: dict[str, Any]) -> str:
@@ -29,16 +30,16 @@ def main() -> None:
     ap.add_argument("--spin-us", type=int, default=200, help="busy-wait before a deadline [µs]")
     ap.add_argument("--set", dest="overrides", action="append", default=[])
     args = ap.parse_args()
-    scn = scenario.load("spiral").with_overrides(
+    scn = config.load("spiral").with_overrides(
         ["mode=realtime", f"duration_s={args.duration}", "output.figures=false", *args.overrides]
     )
     rr = realtime.run(scn, spin_us=args.spin_us)
-    s = rr.run.summary
+    s = rr.run.summary.as_dict()
     t = s["timing"]
-    rt = t["realtime"]
+    rt = s["realtime"]["timing"]
     print(
         f"scenario: spiral real time, {s['ticks']} ticks, {s['duration_s']:g} s, "
-        f"firmware={scn['firmware']}, actuators={scn['actuators']}, "
+        f"firmware={scn.firmware}, actuators={scn.actuators}, "
         f"spin {args.spin_us} µs, phase {rt['stm32_phase_us']} µs, {os.cpu_count()} CPUs, "
         f"load average {os.getloadavg()[0]:.2f}"
     )
@@ -62,7 +63,7 @@ def main() -> None:
     for direction, u in t["uart"].items():
         print(
             f"UART {direction:<16} max {u['max_bytes_per_tick']} B/tick, mean "
-            f"{u['mean_bytes_per_tick']:.1f} of {u['budget_bytes_per_tick']} B; over budget "
+            f"{rt['uart_mean_bytes_per_tick'][direction] or 0.0:.1f} of {u['budget_bytes_per_tick']} B; over budget "
             f"{u['over_budget_ticks']} ticks, dropped {u['dropped_bytes']} B"
         )
     c = t["can"]

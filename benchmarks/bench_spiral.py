@@ -11,7 +11,9 @@ import argparse
 import statistics
 import time
 
-from hil_bridge import closed_loop, reproduce, scenario
+from hil_bridge import assembly, config
+from hil_bridge.commands import reproduce
+from hil_bridge.modes import inprocess
 from sim_plant.plant import Plant
 
 PAPER_CONTROLLER_S = 0.701  # [s] paper Sec. 4, MATLAB 2015a on an i7 at 3.6 GHz
@@ -23,18 +25,18 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--set", dest="overrides", action="append", default=[])
     args = ap.parse_args()
-    scn = scenario.load("spiral").with_overrides(["output.figures=false", *args.overrides])
+    scn = config.load("spiral").with_overrides(["output.figures=false", *args.overrides])
     walls = []
     result = None
     for _ in range(args.runs):
-        result = closed_loop.run(scn)
+        result = inprocess.run(scn)
         walls.append(result.wall_s)
     assert result is not None
     wall = statistics.median(walls)
-    duration = result.summary["duration_s"]
+    duration = result.summary.as_dict()["duration_s"]
     print(
-        f"scenario: spiral, {scn['controller']}, firmware={scn['firmware']}, "
-        f"actuators={scn['actuators']}, {result.summary['ticks']} ticks, {duration:g} s"
+        f"scenario: spiral, {scn.controller}, firmware={scn.firmware}, "
+        f"actuators={scn.actuators}, {result.summary.as_dict()['ticks']} ticks, {duration:g} s"
     )
     print(
         f"closed loop (plant included): median {wall:.3f} s of {args.runs} runs "
@@ -47,24 +49,24 @@ def main() -> None:
 
     inputs = reproduce.recorded_inputs(result)
     ctl = reproduce.time_controller(
-        closed_loop.make_controller_params(scn).kind, inputs, repeats=args.runs
+        assembly.make_controller_params(scn).kind, inputs, repeats=args.runs
     )
     print(
         f"  controller alone (float golden model, recorded inputs): {ctl:.3f} s "
         f"({1e6 * ctl / len(inputs):.1f} µs/tick)"
     )
     plant = Plant(
-        closed_loop.make_plant_params(scn),
+        assembly.make_plant_params(scn),
         (0.0, -1.5, 0.0, 0.785),
-        closed_loop.make_disturbance(scn),
-        substep_us=scn["plant.substep_us"],
+        assembly.make_disturbance(scn),
+        substep_us=scn.plant.substep_us,
     )
     t0 = time.perf_counter()
     for _ in range(len(inputs)):
         plant.step(1.0, 0.5, 0.01, 20_000)
     plant_s = time.perf_counter() - t0
     print(
-        f"  plant alone ({20_000 // scn['plant.substep_us']} RK4 substeps a tick): "
+        f"  plant alone ({20_000 // scn.plant.substep_us} RK4 substeps a tick): "
         f"{plant_s:.3f} s ({1e6 * plant_s / len(inputs):.1f} µs/tick)"
     )
     print(f"  rest (planner, sensors, recording): {max(0.0, wall - ctl - plant_s):.3f} s")

@@ -22,9 +22,9 @@ from firmware_py.signals import CONTROL_PERIOD_S, CONTROL_PERIOD_US, Measurement
 from firmware_py.stm32.binding import FixedControlLaw
 from firmware_py.stm32.chain import FixedControlChain
 from firmware_py.tick import FloatFirmware, TickFirmware
-from hil_bridge import metrics
+from hil_bridge import config, metrics
+from hil_bridge.config import Config
 from hil_bridge.errors import ScenarioError
-from hil_bridge.scenario import Scenario
 from hil_bridge.timeseries import TimeSeries
 from sim_plant.disturbances import (
     ConstantCurrent,
@@ -41,94 +41,81 @@ from sim_plant.sensors import DepthSensor, Imu, PositionFix, SensorParams
 ProgressFn = Callable[[int, int], None]
 
 
-def make_planner(scn: Scenario) -> Planner:
+def make_planner(scn: Config) -> Planner:
     """The reference trajectory of the scenario."""
-    kind = scn["trajectory.kind"]
-    params: dict[str, Any] = {}
-    if kind == "helix":
-        params = {
-            "radius_m": scn["trajectory.radius_m"],
-            "period_s": scn["trajectory.period_s"],
-            "climb_m_s": scn["trajectory.climb_m_s"],
-            "direction": scn["trajectory.direction"],
-            "center": tuple(scn["trajectory.center"]),
-        }
-    elif kind == "waypoints":
-        params = {
-            "points": [tuple(p) for p in scn["trajectory.waypoints"]],
-            "speed_m_s": scn["trajectory.speed_m_s"],
-        }
-    elif kind == "hover":
-        x, y, z, theta = scn["trajectory.hold"]
-        params = {"x": x, "y": y, "z": z, "theta": theta}
-    return Planner.from_name(kind, duration_s=scn["duration_s"], **params)
+    return Planner.from_name(
+        scn.trajectory.kind, duration_s=scn.duration_s, **config.trajectory_params(scn)
+    )
 
 
-def make_controller_params(scn: Scenario) -> ControllerParams:
+def make_controller_params(scn: Config) -> ControllerParams:
     """Controller parameters: the paper's, with the scenario's control-law choice."""
-    return ControllerParams(kind=ControllerKind(scn["controller"]))
+    return ControllerParams(kind=ControllerKind(scn.controller))
 
 
-def make_plant_params(scn: Scenario) -> PlantParams:
+def make_plant_params(scn: Config) -> PlantParams:
     """Plant coefficients: nominal, scaled and randomly perturbed as the scenario says."""
     params = PlantParams().scaled(
-        damping=scn["uncertainty.damping_scale"], gain=scn["uncertainty.gain_scale"]
+        damping=scn.uncertainty.damping_scale, gain=scn.uncertainty.gain_scale
     )
-    rel = scn["uncertainty.random_rel"]
+    rel = scn.uncertainty.random_rel
     if rel > 0.0:
-        rng = np.random.default_rng([scn["seed"], 1])  # stream 1: model uncertainty
+        rng = np.random.default_rng([scn.seed, 1])  # stream 1: model uncertainty
         params = params.perturbed(rng, rel)
     return params
 
 
-def make_disturbance(scn: Scenario) -> Disturbance:
+def make_disturbance(scn: Config) -> Disturbance:
     """Eq. 48 plus the optional current and Gauss–Markov process."""
-    parts: list[Disturbance] = [Eq48Disturbance(scn["beta"])]
-    vx, vy, vz = scn["disturbance.current"]
+    parts: list[Disturbance] = [Eq48Disturbance(scn.beta)]
+    vx, vy, vz = scn.disturbance.current
     if vx or vy or vz:
         parts.append(ConstantCurrent(vx, vy, vz))
-    sigma = tuple(scn["disturbance.gm_sigma"])
+    sigma = tuple(scn.disturbance.gm_sigma)
     if any(sigma):
-        parts.append(GaussMarkov(sigma, scn["disturbance.gm_tau_s"], seed=scn["seed"] * 8 + 2))
+        parts.append(GaussMarkov(sigma, scn.disturbance.gm_tau_s, seed=scn.seed * 8 + 2))
     return parts[0] if len(parts) == 1 else Sum(*parts)
 
 
-def initial_pose(scn: Scenario, planner: Planner) -> tuple[float, float, float, float]:
+def initial_pose(scn: Config, planner: Planner) -> tuple[float, float, float, float]:
     """The scenario's initial pose, defaulting to the paper's start for the trajectory."""
-    default = planner.initial_pose
-    keys = ("initial.x", "initial.y", "initial.z", "initial.theta")
-    return tuple(  # type: ignore[return-value]
-        default[i] if scn[k] is None else scn[k] for i, k in enumerate(keys)
+    x0, y0, z0, th0 = planner.initial_pose
+    i = scn.initial
+    return (
+        x0 if i.x is None else i.x,
+        y0 if i.y is None else i.y,
+        z0 if i.z is None else i.z,
+        th0 if i.theta is None else i.theta,
     )
 
 
-def make_firmware(scn: Scenario) -> TickFirmware:
+def make_firmware(scn: Config) -> TickFirmware:
     """The firmware implementation the scenario selects (registry by name)."""
-    name = scn["firmware"]
+    name = scn.firmware
     factory = FIRMWARES.get(name)
     if factory is None:
         raise ScenarioError("firmware", name, f"one of {', '.join(sorted(FIRMWARES))}")
     return factory(scn)
 
 
-def _float_firmware(scn: Scenario) -> TickFirmware:
-    if scn["actuators"] != "ideal":
+def _float_firmware(scn: Config) -> TickFirmware:
+    if scn.actuators != "ideal":
         raise ScenarioError(
             "actuators",
-            scn["actuators"],
+            scn.actuators,
             "'ideal' with firmware = 'float' (the golden model has no allocation or PWM; "
             "use firmware = 'fixed' for the full actuator chain)",
         )
     return FloatFirmware(make_controller_params(scn))
 
 
-FIRMWARES: dict[str, Callable[[Scenario], TickFirmware]] = {"float": _float_firmware}
+FIRMWARES: dict[str, Callable[[Config], TickFirmware]] = {"float": _float_firmware}
 
 
-def _fixed_firmware(scn: Scenario) -> TickFirmware:
+def _fixed_firmware(scn: Config) -> TickFirmware:
     """The fixed-point STM32 firmware: the control law alone (ideal actuators) or the whole
     chain with thrust allocation and PWM (actuators = "full")."""
-    if scn["actuators"] == "full":
+    if scn.actuators == "full":
         return FixedControlChain(make_controller_params(scn))
     return FixedControlLaw(make_controller_params(scn))
 
@@ -146,29 +133,29 @@ class Sensors:
     last: dict[str, Any] = field(default_factory=dict)
 
 
-def make_sensors(scn: Scenario) -> Sensors:
+def make_sensors(scn: Config) -> Sensors:
     """Position fix, depth and IMU yaw, with the scenario's periods and noise."""
-    seed = scn["seed"]
+    seed = scn.seed
     return Sensors(
         position=PositionFix(
             SensorParams(
-                period_us=scn["sensors.position_period_us"],
-                noise_std=scn["sensors.position_noise_m"],
-                quantization=scn["sensors.position_quantization_m"],
+                period_us=scn.sensors.position_period_us,
+                noise_std=scn.sensors.position_noise_m,
+                quantization=scn.sensors.position_quantization_m,
             ),
             seed=seed * 8 + 3,
         ),
         depth=DepthSensor(
             SensorParams(
-                noise_std=scn["sensors.depth_noise_m"],
-                quantization=scn["sensors.depth_quantization_m"],
+                noise_std=scn.sensors.depth_noise_m,
+                quantization=scn.sensors.depth_quantization_m,
             ),
             seed=seed * 8 + 4,
         ),
         imu=Imu(
             SensorParams(
-                noise_std=scn["sensors.yaw_noise_rad"],
-                quantization=scn["sensors.yaw_quantization_rad"],
+                noise_std=scn.sensors.yaw_noise_rad,
+                quantization=scn.sensors.yaw_quantization_rad,
             ),
             seed=seed * 8 + 5,
         ),
@@ -179,13 +166,13 @@ def make_sensors(scn: Scenario) -> Sensors:
 class RunResult:
     """What one run produced."""
 
-    scenario: Scenario
+    scenario: Config
     series: TimeSeries
     summary: dict[str, Any]
     wall_s: float  # [s] wall time of the tick loop
 
 
-def run(scn: Scenario, progress: ProgressFn | None = None) -> RunResult:
+def run(scn: Config, progress: ProgressFn | None = None) -> RunResult:
     """Run the scenario's closed loop to its end."""
     planner = make_planner(scn)
     n_ticks = planner.tick_count
@@ -195,12 +182,12 @@ def run(scn: Scenario, progress: ProgressFn | None = None) -> RunResult:
         plant_params,
         (x0, y0, z0, th0),
         make_disturbance(scn),
-        substep_us=scn["plant.substep_us"],
+        substep_us=scn.plant.substep_us,
     )
     sensors = make_sensors(scn)
     firmware = make_firmware(scn)
     nominal = make_controller_params(scn).model
-    ideal = scn["actuators"] == "ideal"
+    ideal = scn.actuators == "ideal"
 
     ts = TimeSeries(n_ticks)
     data = ts.data
@@ -278,23 +265,23 @@ def _measure(sensors: Sensors, t_us: int, s: Any) -> Measurement:
     return Measurement(t_us, last["x"], last["y"], last["z"], last["yaw"], s.u, s.r, s.w)
 
 
-def summarize(scn: Scenario, ts: TimeSeries) -> dict[str, Any]:
+def summarize(scn: Config, ts: TimeSeries) -> dict[str, Any]:
     """The run's ``summary.json`` content: a pure function of the scenario and its seed."""
     series = {name: ts.col(name) for name in ts.index}
-    settle = scn["settle_s"]
+    settle = scn.settle_s
     bounds = make_controller_params(scn).bounds
     duration = ts.rows * CONTROL_PERIOD_S
     return {
-        "scenario": scn["name"],
+        "scenario": scn.name,
         "source": scn.source,
-        "controller": scn["controller"],
-        "firmware": scn["firmware"],
-        "actuators": scn["actuators"],
-        "trajectory": scn["trajectory.kind"],
-        "beta": scn["beta"],
+        "controller": scn.controller,
+        "firmware": scn.firmware,
+        "actuators": scn.actuators,
+        "trajectory": scn.trajectory.kind,
+        "beta": scn.beta,
         "duration_s": duration,
         "ticks": ts.rows,
-        "seed": scn["seed"],
+        "seed": scn.seed,
         "settle_s": settle,
         "rms": metrics.error_rms(series),
         "rms_settled": metrics.error_rms(series, settle),

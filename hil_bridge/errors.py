@@ -87,3 +87,7 @@ class RunInterrupted(RecordingInterrupted):
     def __init__(self, signum: int) -> None:
         super().__init__(signum)
         self.args = (f"real-time run interrupted by signal {signum}; its processes were stopped",)
+
+
+class RunAborted(BridgeError, RuntimeError):
+    """The run was stopped on purpose mid-way (``faults.stop_after_s``, crash rehearsal)."""

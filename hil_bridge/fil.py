@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from firmware_py.jetson.node import JetsonNode
+from firmware_py.jetson.planner import Planner
 from firmware_py.reference.backstepping import BodyErrors, Pose, body_errors
 from firmware_py.signals import CONTROL_PERIOD_S, CONTROL_PERIOD_US, Reference
 from firmware_py.stm32.app import AppConfig, FirmwareApp, State, TickReport
@@ -38,25 +39,31 @@ from firmware_py.stm32.hal import Hal
 from firmware_py.tick import TickFirmware
 from hil_bridge import closed_loop, metrics
 from hil_bridge.closed_loop import RunResult
+from hil_bridge.config import Config
 from hil_bridge.errors import ScenarioError
-from hil_bridge.gcs import GcsEndpoint
-from hil_bridge.hal_tap import IO_SCHEMA, CapturePwm, TapCan, TapSerial, TickIo
-from hil_bridge.links import CanFault, EmulatedCanBus, FaultKind, UartPair
 from hil_bridge.plant_node import PlantNode
-from hil_bridge.recording import (
-    CAN_FRAME_SCHEMA,
-    UART_CHUNK_SCHEMA,
-    CandumpWriter,
-    Recorder,
-    TlogWriter,
+from hil_bridge.ports.can_emulated import EmulatedCanBus
+from hil_bridge.ports.can_faults import CanFault, FaultKind
+from hil_bridge.ports.gcs import GcsEndpoint
+from hil_bridge.ports.taps import CapturePwm, TapCan, TapSerial, TickIo
+from hil_bridge.ports.uart_emulated import UartPair
+from hil_bridge.recording import CandumpWriter, ChannelWriter, Recorder, TickView, TlogWriter
+from hil_bridge.recording import channels as ch
+from hil_bridge.recording.events import Freshness
+from hil_bridge.recording.messages import (
+    can_decoded_record,
     can_frame_message,
+    control_fields,
+    frames_of_tick,
+    mavlink_decoded_record,
+    timing_message,
     uart_chunk_message,
 )
-from hil_bridge.scenario import Scenario
 from hil_bridge.scheduler import Scheduler
 from hil_bridge.timeseries import TimeSeries
 from protocols import budget
-from protocols.mavlink_codec import DEFAULT_SIGNING_KEY, SigningConfig
+from protocols.can_codec import DecodedCanFrame
+from protocols.mavlink_codec import DEFAULT_SIGNING_KEY, Received, SigningConfig
 from protocols.timing import can_budget_bits, uart_budget_bytes
 from sim_plant.dynamics import accelerations
 from sim_plant.plant import Plant
@@ -66,11 +73,11 @@ TIMING_CHECKS = ("freshness", "budget", "deadline")
 SENSOR_NODES = ("act", "imu", "depth")
 
 
-def signing_config(scn: Scenario) -> SigningConfig | None:
+def signing_config(scn: Config) -> SigningConfig | None:
     """The link's signing configuration (None when signing is off)."""
-    if not scn["link.signing"]:
+    if not scn.link.signing:
         return None
-    text = scn["link.signing_key"]
+    text = scn.link.signing_key
     if not text:
         return SigningConfig(key=DEFAULT_SIGNING_KEY)
     try:
@@ -82,95 +89,28 @@ def signing_config(scn: Scenario) -> SigningConfig | None:
     return SigningConfig(key=key)
 
 
-def check_fatal(scn: Scenario) -> tuple[str, ...]:
-    """The timing checks the scenario makes fatal (validated)."""
-    fatal = scn["timing.fatal"]
-    for name in fatal:
-        if name not in TIMING_CHECKS:
-            raise ScenarioError("timing.fatal", fatal, f"a list of {', '.join(TIMING_CHECKS)}")
-    return tuple(fatal)
+def check_fatal(scn: Config) -> tuple[str, ...]:
+    """The timing checks the scenario makes fatal (validated by the config)."""
+    return scn.timing.fatal
 
 
-def app_config(scn: Scenario) -> AppConfig:
+def app_config(scn: Config) -> AppConfig:
     """The firmware configuration a scenario gives (the lockstep run and replay share it)."""
     return AppConfig(
-        telemetry_profile=scn["link.telemetry"],
+        telemetry_profile=scn.link.telemetry,
         signing=signing_config(scn),
-        send_tau_frame=scn["actuators"] == "ideal",
+        send_tau_frame=scn.actuators == "ideal",
     )
 
 
-def control_factory(scn: Scenario) -> Callable[[], TickFirmware]:
+def control_factory(scn: Config) -> Callable[[], TickFirmware]:
     """A fresh control law each time the firmware enters TRACKING."""
     return lambda: closed_loop.make_firmware(scn)
 
 
 # --- recording ----------------------------------------------------------------------------
 
-_NUM = {"type": "number"}
-TICK_SCHEMA = {
-    "title": "tasr.Tick",
-    "type": "object",
-    "description": "One control tick: plant truth, reference, firmware internals, τ, PWM",
-    "properties": {
-        "t_s": _NUM,
-        "state": {"type": "string"},
-        "truth": {
-            "type": "object",
-            "description": "x y z [m], theta [rad], u [m/s], r [rad/s], w [m/s]",
-        },
-        "reference": {"type": "object"},
-        "errors": {"type": "object", "description": "x_e y_e z_e [m], theta_e [rad] (truth)"},
-        "firmware": {"type": "object", "description": "u_d r_d w_d, TD, LESO z1..z3, τ"},
-        "ages_us": {"type": "object"},
-        "pwm_us": {"type": "array", "items": {"type": "integer"}},
-        "tau_acting": {"type": "array", "items": _NUM},
-    },
-}
-TIMING_SCHEMA = {
-    "title": "tasr.TickTiming",
-    "type": "object",
-    "description": "Per-tick link use against the 0.02 s budgets",
-    "properties": {
-        "tick": {"type": "integer"},
-        "uart_jetson_to_stm32_bytes": {"type": "integer"},
-        "uart_stm32_to_jetson_bytes": {"type": "integer"},
-        "uart_budget_bytes": {"type": "integer"},
-        "can_bits": {"type": "integer"},
-        "can_budget_bits": {"type": "integer"},
-        "pwm_arrival_after_tick_us": {"type": ["integer", "null"]},
-    },
-}
-CAN_TICK_SCHEMA = {
-    "title": "tasr.CanFramesOfTick",
-    "type": "object",
-    "description": "Every CAN frame that completed on the bus during one control tick",
-    "properties": {
-        "tick": {"type": "integer"},
-        "frames": {"type": "array", "items": CAN_FRAME_SCHEMA},
-    },
-}
-DECODED_SCHEMA = {
-    "title": "tasr.DecodedFramesOfTick",
-    "type": "object",
-    "description": "The frames that passed every receiver check in one tick, decoded: MAVLink "
-    "records (NED, MAVLink units) or CAN raw signal values",
-    "properties": {
-        "tick": {"type": "integer"},
-        "frames": {
-            "type": "array",
-            "items": {
-                "type": "object",
-                "properties": {
-                    "t_us": {"type": "integer"},
-                    "link": {"type": "string"},
-                    "name": {"type": "string"},
-                    "fields": {"type": "object"},
-                },
-            },
-        },
-    },
-}
+# The channels and their schemas are the table of hil_bridge.recording.channels.
 
 
 def _record_fields(rec: Any) -> dict[str, Any]:
@@ -208,7 +148,7 @@ class FilOutputs:
 class Fil:
     """Everything a lockstep run is made of."""
 
-    scn: Scenario
+    scn: Config
     sched: Scheduler
     uart: UartPair
     bus: EmulatedCanBus
@@ -226,54 +166,44 @@ class Fil:
     decoded_can: list[dict[str, Any]] = field(default_factory=list)
 
 
-def build(scn: Scenario) -> Fil:
+def build(scn: Config) -> Fil:
     """Wire planner, Jetson, links, firmware and plant for one lockstep run."""
     check_fatal(scn)
     sched = Scheduler()
     clock = sched.clock
-    seed = scn["seed"]
-    ideal = scn["link.ideal"]
+    seed = scn.seed
+    ideal = scn.link.ideal
     uart = UartPair(
-        scn["link.uart.baud"],
-        latency_us=scn["link.uart.latency_us"],
-        tx_buffer_bytes=scn["link.uart.tx_buffer_bytes"],
-        jitter_us=scn["link.uart.jitter_us"],
+        scn.link.uart.baud,
+        latency_us=scn.link.uart.latency_us,
+        tx_buffer_bytes=scn.link.uart.tx_buffer_bytes,
+        jitter_us=scn.link.uart.jitter_us,
         seed=seed * 8 + 6,
         ideal=ideal,
         clock=clock,
     )
     bus = EmulatedCanBus(
-        scn["link.can.bitrate"],
-        latency_us=scn["link.can.latency_us"],
+        scn.link.can.bitrate,
+        latency_us=scn.link.can.latency_us,
         ideal=ideal,
         clock=clock,
         seed=seed * 8 + 7,
     )
-    fifo = scn["link.can.rx_fifo_frames"]
+    fifo = scn.link.can.rx_fifo_frames
     # a software transmit queue in front of the 3 bxCAN mailboxes: one tick's frames fit
     stm32_can = bus.attach("stm32", rx_fifo_frames=fifo, tx_mailboxes=16)
     act = bus.attach("act", rx_fifo_frames=fifo, tx_mailboxes=16)
     imu_port = bus.attach("imu", rx_fifo_frames=fifo, tx_mailboxes=16)
     depth_port = bus.attach("depth", rx_fifo_frames=fifo, tx_mailboxes=16)
-    for n, entry in enumerate(scn["link.can.extra_traffic"]):
-        try:
-            values = [int(v) for v in entry]
-            if len(values) not in (3, 4):
-                raise ValueError(entry)
-        except (TypeError, ValueError) as exc:
-            raise ScenarioError(
-                "link.can.extra_traffic",
-                entry,
-                "[[id, dlc, period_us] or [id, dlc, period_us, start_us], ...] of integers",
-            ) from exc
-        fid, dlc, period = values[:3]
-        bus.add_traffic(f"extra{n}", fid, dlc, period, phase_us=values[3] if len(values) > 3 else 0)
+    for n, entry in enumerate(scn.link.can.extra_traffic):
+        fid, dlc, period = entry[:3]
+        bus.add_traffic(f"extra{n}", fid, dlc, period, phase_us=entry[3] if len(entry) > 3 else 0)
     _faults(scn, bus)
 
     signing = signing_config(scn)
     planner = closed_loop.make_planner(scn)
     # the ground-station endpoint (loopback only): telemetry out, commands relayed to the STM32
-    gcs = GcsEndpoint(scn["gcs.url"]) if scn["gcs.url"] else None
+    gcs = GcsEndpoint(scn.gcs.url) if scn.gcs.url else None
     jetson = JetsonNode(
         planner, clock, uart.a, signing,
         gcs_out=gcs.forward if gcs is not None else None,
@@ -282,14 +212,14 @@ def build(scn: Scenario) -> Fil:
     io = TickIo()
     pwm = CapturePwm(io)
     hal = Hal(clock, TapSerial(uart.b, io), TapCan(stm32_can, io), pwm)
-    ideal_act = scn["actuators"] == "ideal"
+    ideal_act = scn.actuators == "ideal"
     app = FirmwareApp(hal, control_factory(scn), app_config(scn))
     x0, y0, z0, th0 = closed_loop.initial_pose(scn, planner)
     plant = Plant(
         closed_loop.make_plant_params(scn),
         (x0, y0, z0, th0),
         closed_loop.make_disturbance(scn),
-        substep_us=scn["plant.substep_us"],
+        substep_us=scn.plant.substep_us,
     )
     sensors = closed_loop.make_sensors(scn)
     node = PlantNode(
@@ -307,12 +237,12 @@ def build(scn: Scenario) -> Fil:
     return Fil(scn, sched, uart, bus, jetson, app, node, io, pwm, planner, nominal=nominal, gcs=gcs)
 
 
-def _faults(scn: Scenario, bus: EmulatedCanBus) -> None:
+def _faults(scn: Config, bus: EmulatedCanBus) -> None:
     ids = frozenset({0x110, 0x120, 0x200, 0x201, 0x202, 0x203, 0x204, 0x205})
-    drop = scn["faults.can_drop_probability"]
+    drop = scn.faults.can_drop_probability
     if drop > 0.0:
         bus.inject(CanFault(FaultKind.DROP, probability=drop, arbitration_ids=ids))
-    corrupt = scn["faults.can_corrupt_probability"]
+    corrupt = scn.faults.can_corrupt_probability
     if corrupt > 0.0:
         bus.inject(
             CanFault(
@@ -336,7 +266,7 @@ class FilResult:
 
 
 def run(
-    scn: Scenario, progress: ProgressFn | None = None, out_dir: Path | None = None
+    scn: Config, progress: ProgressFn | None = None, out_dir: Path | None = None
 ) -> FilResult:
     """Run one lockstep FIL scenario; write the recording into ``out_dir`` if given."""
     fil = build(scn)
@@ -344,9 +274,10 @@ def run(
     ts = TimeSeries(n_ticks)
     outputs = FilOutputs()
     rec: Recorder | None = None
+    writer: ChannelWriter | None = None  # the recording's channels, on ``rec``
     tlog: TlogWriter | None = None
     candump: CandumpWriter | None = None
-    if out_dir is not None and scn["output.mcap"]:
+    if out_dir is not None and scn.output.mcap:
         mcap_path = out_dir / "run.mcap"
         tlog_path = out_dir / "run.tlog"
         log_path = out_dir / "run.log"
@@ -361,23 +292,13 @@ def run(
             },
         )
         tlog = TlogWriter(tlog_path)
-        candump = CandumpWriter(log_path, scn["link.can.channel"])
-        for topic, schema in (
-            ("/tick", TICK_SCHEMA),
-            ("/timing", TIMING_SCHEMA),
-            ("/stm32/io", IO_SCHEMA),
-            ("/uart/jetson_to_stm32", UART_CHUNK_SCHEMA),
-            ("/uart/stm32_to_jetson", UART_CHUNK_SCHEMA),
-            ("/can/frames", CAN_TICK_SCHEMA),
-            ("/mavlink/decoded", DECODED_SCHEMA),
-            ("/can/decoded", DECODED_SCHEMA),
-        ):
-            rec.channel(topic, schema)
-    stop_after = scn["faults.stop_after_s"]
-    outage = scn["faults.uart_outage"]
+        candump = CandumpWriter(log_path, scn.link.can.channel)
+        writer = record_start(rec, fil.planner, fil.app.config)
+    stop_after = scn.faults.stop_after_s
+    outage = scn.faults.uart_outage
     truth: dict[int, Any] = {}
     wall0 = time.perf_counter()
-    stm32_phase = 0 if scn["link.ideal"] else scn["link.stm32_phase_us"]
+    stm32_phase = 0 if scn.link.ideal else scn.link.stm32_phase_us
     rx_hook_install(fil, tlog)
 
     def plant_task(now: int) -> None:
@@ -414,8 +335,8 @@ def run(
         errors = body_errors(Pose(ref.x, ref.y, ref.z, ref.theta), Pose(s.x, s.y, s.z, s.theta))
         sample = TickSample(k, t_k, s, tau_act, report, ref, errors)
         _fill_row(fil, ts, sample)
-        if rec is not None:
-            _record_tick(fil, rec, candump, sample)
+        if writer is not None:
+            _record_tick(fil, writer, candump, sample)
         if progress is not None and (k % max(1, n_ticks // 50) == 0 or k == n_ticks - 1):
             progress(k + 1, n_ticks)
 
@@ -434,10 +355,10 @@ def run(
             stack.enter_context(rec)
         end = (n_ticks - 1) * CONTROL_PERIOD_US + stm32_phase + 1
         fil.sched.run_until(end)
-        if rec is not None and fil.reports:
+        if writer is not None and fil.reports:
             # let the last tick's frames finish on the bus before they are drained
             fil.sched.run_until(end + CONTROL_PERIOD_US - stm32_phase - 1)
-            _record_end(fil, rec, candump, len(fil.reports) - 1)
+            _record_end(fil, writer, candump, len(fil.reports) - 1)
     wall = time.perf_counter() - wall0
     summary = closed_loop.summarize(scn, ts)
     summary["mode"] = "lockstep"
@@ -455,48 +376,28 @@ def run(
 
 
 def rx_hook_install(fil: Fil, tlog: TlogWriter | None) -> None:
-    """Tap the receivers: every MAVLink frame that passes goes to the tlog (receive time),
-    and every decoded MAVLink record and CAN frame to the tick's /mavlink/decoded and
-    /can/decoded messages."""
+    """Listen on the receivers: every MAVLink frame that passes goes to the tlog (receive
+    time), and every decoded MAVLink record and CAN frame to the tick's /mavlink/decoded
+    and /can/decoded messages."""
     if tlog is None:
         return
     clock = fil.sched.clock
     for link, receiver in (("jetson_to_stm32", fil.app.rx), ("stm32_to_jetson", fil.jetson.rx)):
-        feed = receiver.feed
 
-        def logged(data: bytes, _feed: Any = feed, _link: str = link) -> Any:
-            out = _feed(data)
+        def logged(r: Received, _link: str = link) -> None:
             now = clock.micros()
-            for r in out:
-                tlog.write(now, r.frame)
-                fil.decoded_mavlink.append(
-                    {
-                        "t_us": now,
-                        "link": _link,
-                        "name": r.message.msg_name(),
-                        "fields": _record_fields(r.message),
-                    }
-                )
-            return out
+            tlog.write(now, r.frame)
+            fil.decoded_mavlink.append(
+                mavlink_decoded_record(now, _link, r.message.msg_name(), _record_fields(r.message))
+            )
 
-        receiver.feed = logged  # type: ignore[method-assign]
+        receiver.add_listener(logged)
     for node, can_rx in (("stm32", fil.app.can_rx), ("act", fil.plant_node.rx)):
-        can_feed = can_rx.feed
 
-        def can_logged(frame: Any, _feed: Any = can_feed, _node: str = node) -> Any:
-            d = _feed(frame)
-            if d is not None:
-                fil.decoded_can.append(
-                    {
-                        "t_us": d.timestamp_us,
-                        "link": f"can:{_node}",
-                        "name": d.name,
-                        "fields": dict(d.raw),
-                    }
-                )
-            return d
+        def can_logged(d: DecodedCanFrame, _node: str = node) -> None:
+            fil.decoded_can.append(can_decoded_record(_node, d))  # raw and physical values
 
-        can_rx.feed = can_logged  # type: ignore[method-assign]
+        can_rx.add_listener(can_logged)
 
 
 def _fill_row(fil: Fil, ts: TimeSeries, sample: TickSample) -> None:
@@ -541,8 +442,17 @@ def _fill_row(fil: Fil, ts: TimeSeries, sample: TickSample) -> None:
     ts.rows = k + 1
 
 
+def record_start(rec: Recorder, planner: Planner, cfg: AppConfig) -> ChannelWriter:
+    """Register the channel table on ``rec`` and write the scene (the planned path);
+    ``cfg`` gives the input age limits the /log events use."""
+    writer = ChannelWriter(rec, Freshness(tuple(cfg.stale_us), tuple(cfg.failsafe_us)))
+    refs = (planner.reference(k * CONTROL_PERIOD_US) for k in range(planner.tick_count))
+    writer.scene(0, [(r.x, r.y, r.z) for r in refs])
+    return writer
+
+
 def _record_tick(
-    fil: Fil, rec: Recorder, candump: CandumpWriter | None, sample: TickSample
+    fil: Fil, rec: ChannelWriter, candump: CandumpWriter | None, sample: TickSample
 ) -> None:
     k, t_us, s, tau_act, report, ref, e = (
         sample.k,
@@ -554,46 +464,30 @@ def _record_tick(
         sample.errors,
     )
     t_ns = report.t_us * 1000
-    res = report.result
-    fw: dict[str, Any] = {}
-    if res is not None:
-        fw = _record_fields(res.control)
-    row = fil.io
-    rec.write(
-        "/tick",
-        t_ns,
-        {
-            "t_s": t_us * 1e-6,
-            "state": report.state.name,
-            "truth": {"x": s.x, "y": s.y, "z": s.z, "theta": s.theta, "u": s.u, "r": s.r, "w": s.w},
-            "reference": {
-                "x": ref.x,
-                "y": ref.y,
-                "z": ref.z,
-                "theta": ref.theta,
-                "u": ref.u,
-                "r": ref.r,
-                "w": ref.w,
-            },
-            "errors": {
-                "x_e": float(e.x_e),
-                "y_e": float(e.y_e),
-                "z_e": float(e.z_e),
-                "theta_e": float(e.theta_e),
-            },
-            "firmware": fw,
-            "ages_us": dict(zip(("reference", "fix", "yaw", "depth"), report.ages_us, strict=True)),
-            "pwm_us": list(report.pulses_us),
-            "tau_acting": list(tau_act),
-        },
+    res, meas = report.result, report.measurement
+    rec.tick(
+        TickView(
+            k=k,
+            t_us=t_us,
+            log_t_us=report.t_us,
+            state=report.state.name,
+            truth=(s.x, s.y, s.z, s.theta, s.u, s.r, s.w),
+            reference=(ref.x, ref.y, ref.z, ref.theta, ref.u, ref.r, ref.w),
+            errors=(float(e.x_e), float(e.y_e), float(e.z_e), float(e.theta_e)),
+            firmware=control_fields(res.control) if res is not None else {},
+            tau_acting=tau_act,
+            ages_us=report.ages_us,
+            pwm_us=report.pulses_us,
+            fix_xy=(meas.x, meas.y) if meas is not None else None,
+        )
     )
-    rec.write("/stm32/io", t_ns, row.to_json())
+    rec.write(ch.IO, t_ns, fil.io.to_json())
     for topic, decoded in (
-        ("/mavlink/decoded", fil.decoded_mavlink),
-        ("/can/decoded", fil.decoded_can),
+        (ch.MAVLINK_DECODED, fil.decoded_mavlink),
+        (ch.CAN_DECODED, fil.decoded_can),
     ):
         if decoded:
-            rec.write(topic, t_ns, {"tick": k, "frames": list(decoded)})
+            rec.write(topic, t_ns, frames_of_tick(k, decoded))
             decoded.clear()
     for chunk in fil.uart.a_to_b.drain_chunks():
         rec.write(
@@ -605,9 +499,8 @@ def _record_tick(
         )
     frames = fil.bus.drain_frames()
     if frames:
-        rec.write(
-            "/can/frames", t_ns, {"tick": k, "frames": [can_frame_message(f) for f in frames]}
-        )
+        rec.write(ch.CAN_FRAMES, t_ns, frames_of_tick(k, [can_frame_message(f) for f in frames]))
+        rec.can_faults(t_ns, frames)
         if candump is not None:
             for frame in frames:
                 candump.write(frame.end_ns // 1000, frame.arbitration_id, frame.data)
@@ -615,27 +508,29 @@ def _record_tick(
         _record_timing(fil, rec, k - 1)  # the previous tick is complete on every link
 
 
-def _record_timing(fil: Fil, rec: Recorder, k: int) -> None:
+def _record_timing(fil: Fil, rec: ChannelWriter, k: int) -> None:
     """/timing of tick k: bytes and bits that STARTED in it (call once tick k is over)."""
     # the PWM frames of tick k are checked at the sensor instant of tick k + 1
     arrival = fil.plant_node.stats.arrival_by_tick.get(k)
     late = None if arrival is None else arrival - k * CONTROL_PERIOD_US
     rec.write(
-        "/timing",
+        ch.TIMING,
         (k * CONTROL_PERIOD_US + CONTROL_PERIOD_US) * 1000,
-        {
-            "tick": k,
-            "uart_jetson_to_stm32_bytes": fil.uart.a_to_b.bytes_in_tick(k),
-            "uart_stm32_to_jetson_bytes": fil.uart.b_to_a.bytes_in_tick(k),
-            "uart_budget_bytes": fil.uart.a_to_b.budget_bytes,
-            "can_bits": fil.bus.bits_in_tick(k),
-            "can_budget_bits": can_budget_bits(fil.scn["link.can.bitrate"]),
-            "pwm_arrival_after_tick_us": late,
-        },
+        timing_message(
+            k,
+            uart_jetson_to_stm32_bytes=fil.uart.a_to_b.bytes_in_tick(k),
+            uart_stm32_to_jetson_bytes=fil.uart.b_to_a.bytes_in_tick(k),
+            uart_budget_bytes=fil.uart.a_to_b.budget_bytes,
+            can_bits=fil.bus.bits_in_tick(k),
+            can_budget_bits=can_budget_bits(fil.scn.link.can.bitrate),
+            pwm_arrival_after_tick_us=late,
+        ),
     )
 
 
-def _record_end(fil: Fil, rec: Recorder, candump: CandumpWriter | None, last_tick: int) -> None:
+def _record_end(
+    fil: Fil, rec: ChannelWriter, candump: CandumpWriter | None, last_tick: int
+) -> None:
     """After the last tick: its frames and chunks still on the links, and its /timing."""
     t_end_ns = (last_tick + 1) * CONTROL_PERIOD_US * 1000
     for chunk in fil.uart.a_to_b.drain_chunks():
@@ -648,11 +543,9 @@ def _record_end(fil: Fil, rec: Recorder, candump: CandumpWriter | None, last_tic
         )
     frames = fil.bus.drain_frames()
     if frames:
-        rec.write(
-            "/can/frames",
-            t_end_ns,
-            {"tick": last_tick, "frames": [can_frame_message(f) for f in frames]},
-        )
+        items = [can_frame_message(f) for f in frames]
+        rec.write(ch.CAN_FRAMES, t_end_ns, frames_of_tick(last_tick, items))
+        rec.can_faults(t_end_ns, frames)
         if candump is not None:
             for frame in frames:
                 candump.write(frame.end_ns // 1000, frame.arbitration_id, frame.data)
@@ -663,7 +556,7 @@ def _percentile(values: list[int], q: float) -> int | None:
     return int(np.percentile(values, q)) if values else None
 
 
-def timing_section(fil: Fil, scn: Scenario) -> tuple[dict[str, Any], list[str]]:
+def timing_section(fil: Fil, scn: Config) -> tuple[dict[str, Any], list[str]]:
     """The ``timing`` section of summary.json and the fatal violations."""
     cfg = fil.app.config
     ages: dict[str, list[int]] = {n: [] for n in ("reference", "fix", "yaw", "depth")}
@@ -682,7 +575,7 @@ def timing_section(fil: Fil, scn: Scenario) -> tuple[dict[str, Any], list[str]]:
         }
         for i, name in enumerate(ages)
     }
-    baud = scn["link.uart.baud"]
+    baud = scn.link.uart.baud
     uart_budget = uart_budget_bytes(baud)
     uart: dict[str, Any] = {}
     for direction, link in (
@@ -699,15 +592,15 @@ def timing_section(fil: Fil, scn: Scenario) -> tuple[dict[str, Any], list[str]]:
         }
     extra = tuple(
         budget.ExtraCanTraffic(f"extra{n}", int(e[0]), int(e[1]), 1e6 / int(e[2]))
-        for n, e in enumerate(scn["link.can.extra_traffic"])
+        for n, e in enumerate(scn.link.can.extra_traffic)
     )
     static = budget.budget_report(
         budget.LinkConfig(
             baud=baud,
-            can_bitrate=scn["link.can.bitrate"],
-            profile=scn["link.telemetry"],
+            can_bitrate=scn.link.can.bitrate,
+            profile=scn.link.telemetry,
             extra_can=extra,
-            signing=scn["link.signing"],
+            signing=scn.link.signing,
         )
     )
     for u in static.uart:
@@ -716,7 +609,7 @@ def timing_section(fil: Fil, scn: Scenario) -> tuple[dict[str, Any], list[str]]:
         d["schedule_fits"] = u.fits
         d["does_not_fit"] = list(u.not_fitting)
     can_bits = fil.bus.tick_bits()
-    can_budget = can_budget_bits(scn["link.can.bitrate"])
+    can_budget = can_budget_bits(scn.link.can.bitrate)
     can_over = sum(1 for b in can_bits.values() if b > can_budget)
     can = {
         "budget_bits_per_tick": can_budget,

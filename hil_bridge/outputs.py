@@ -1,18 +1,29 @@
-"""Writing a run's outputs: summary.json, the time series, figures, run_info.json."""
+"""Writing a run's outputs: summary.json, the time series, figures, run_info.json.
+
+Every file is written into the chosen output directory under a fixed name; the directory
+is checked first (:func:`prepare_dir`), so an unwritable one is refused before a run is
+computed. matplotlib is imported only when figures are drawn.
+"""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
+import os
 import platform
 import sys
+import tempfile
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from firmware_py.signals import CONTROL_PERIOD_S
-from hil_bridge import figures
-from hil_bridge.closed_loop import RunResult
 from hil_bridge.errors import BridgeError
+
+if TYPE_CHECKING:
+    from hil_bridge.summary import RunResult, RunSummary
+
+PROBE_PREFIX = ".write-probe-"  # a file created and removed to check a directory is writable
 
 
 def _json_default(value: Any) -> Any:
@@ -39,66 +50,100 @@ def write_json(path: Path, obj: Any) -> Path:
     return path
 
 
+def _not_a_directory(out: Path) -> Path | None:
+    """The first existing path of ``out`` and its parents that is not a directory."""
+    for p in (out, *out.parents):
+        if p.exists():
+            return None if p.is_dir() else p
+    return None
+
+
 def prepare_dir(out: Path) -> Path:
-    """Create the output directory (refusing a path that is a file)."""
-    if out.exists() and not out.is_dir():
-        raise BridgeError(f"output path {out} exists and is not a directory")
-    out.mkdir(parents=True, exist_ok=True)
+    """Create the output directory and check that a file can be written in it.
+
+    Raises :class:`~hil_bridge.errors.BridgeError` naming the path and the reason: a path
+    that is (or lies under) a file, a directory that cannot be created, or one in which
+    no file can be created (the check creates and removes a probe file).
+    """
+    blocker = _not_a_directory(out)
+    if blocker is not None:
+        where = "is" if blocker == out else f"lies under {blocker}, which is"
+        raise BridgeError(f"output directory {out} {where} not a directory")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise BridgeError(f"cannot create output directory {out}: {_reason(exc)}") from exc
+    try:
+        fd, probe = tempfile.mkstemp(prefix=PROBE_PREFIX, dir=out)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise BridgeError(f"cannot write into output directory {out}: {_reason(exc)}") from exc
     return out
+
+
+def _reason(exc: OSError) -> str:
+    return exc.strerror or str(exc) or type(exc).__name__
 
 
 def write_run(result: RunResult, out: Path) -> list[Path]:
     """Write every output of one run into ``out``; return the paths written."""
     prepare_dir(out)
-    scn = result.scenario
-    written = [write_json(out / "summary.json", result.summary)]
-    written.append(result.series.save(out / "timeseries", scn["output.timeseries"]))
-    duration = result.summary["duration_s"]
+    cfg = result.scenario
+    summary = result.summary
+    written = [write_json(out / "summary.json", summary.as_dict())]
+    written.append(result.series.save(out / "timeseries", cfg.output.timeseries))
     written.append(
         write_json(
             out / "run_info.json",
             {
                 "wall_time_s": result.wall_s,
-                "real_time_factor": duration / result.wall_s if result.wall_s > 0 else None,
+                "real_time_factor": (
+                    summary.duration_s / result.wall_s if result.wall_s > 0 else None
+                ),
                 "python": sys.version.split()[0],
                 "platform": platform.platform(),
             },
         )
     )
-    if scn["output.figures"]:
+    if cfg.output.figures:
+        from hil_bridge import figures  # noqa: PLC0415  # matplotlib only when drawing
+
         series = {name: result.series.col(name) for name in result.series.index}
         title = (
-            f"{scn['name']}: {scn['controller']}, {scn['firmware']} firmware, {scn['mode']}, "
-            f"β = {scn['beta']:g}"
+            f"{cfg.name}: {cfg.controller}, {cfg.firmware} firmware, {cfg.mode}, β = {cfg.beta:g}"
         )
         written.extend(figures.run_figures(series, out, title, CONTROL_PERIOD_S))
     return written
 
 
-def format_table(summary: dict[str, Any]) -> str:
+def _cell(v: float | None, width: int) -> str:
+    text = "n/a" if v is None or not math.isfinite(v) else f"{v:.4f}"
+    return f"{text:>{width}}"
+
+
+def format_table(summary: RunSummary) -> str:
     """The short table ``tasr-fil run`` prints."""
+    s = summary
     lines = [
-        f"scenario {summary['scenario']}: {summary['trajectory']}, {summary['controller']} "
-        f"({summary['firmware']} firmware, {summary['actuators']} actuators), "
-        f"β = {summary['beta']:g}, {summary['duration_s']:g} s, {summary['ticks']} ticks, "
-        f"seed {summary['seed']}",
+        f"scenario {s.scenario}: {s.trajectory}, {s.controller} "
+        f"({s.firmware} firmware, {s.actuators} actuators), "
+        f"β = {s.beta:g}, {s.duration_s:g} s, {s.ticks} ticks, seed {s.seed}",
         "",
         f"{'RMS error':<24}{'x_e [m]':>10}{'y_e [m]':>10}{'z_e [m]':>10}{'θ_e [rad]':>11}",
     ]
-    for label, key in (
-        ("whole run", "rms"),
-        (f"settled (t ≥ {summary['settle_s']:g} s)", "rms_settled"),
+    for label, r in (
+        ("whole run", s.rms),
+        (f"settled (t ≥ {s.settle_s:g} s)", s.rms_settled),
     ):
-        r = summary[key]
-        cells = [
-            f"{'n/a' if v is None or not math.isfinite(v) else f'{v:.4f}':>{w}}"
-            for v, w in ((r["x"], 10), (r["y"], 10), (r["z"], 10), (r["theta"], 11))
-        ]
-        lines.append(f"{label:<24}{''.join(cells)}")
+        cells = "".join(
+            _cell(r[axis], w) for axis, w in (("x", 10), ("y", 10), ("z", 10), ("theta", 11))
+        )
+        lines.append(f"{label:<24}{cells}")
     lines.append("")
     lines.append(f"{'control':<24}{'peak |τ|':>10}{'limit':>10}{'saturated':>11}")
     for ch, unit in (("u", "N"), ("w", "N"), ("r", "N·m")):
-        t = summary["tau"][ch]
+        t = s.tau[ch]
         lines.append(
             f"{'τ' + ch + ' [' + unit + ']':<24}{t['peak_abs']:>10.3f}{t['limit']:>10.3f}"
             f"{100 * t['saturated_fraction']:>10.1f}%"
@@ -106,40 +151,37 @@ def format_table(summary: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def format_timing(summary: dict[str, Any]) -> str:
-    """The timing-check lines ``tasr-fil run`` prints after a firmware-in-the-loop run."""
-    t = summary["timing"]
-    v = t["violations"]
+def _fit(fits: bool, not_fitting: list[str]) -> str:
+    return "fits" if fits else "DOES NOT FIT: " + ", ".join(not_fitting)
+
+
+def format_timing(summary: RunSummary) -> str:
+    """The timing-check lines ``tasr-fil run`` prints (empty for a run without links)."""
+    t = summary.timing
+    if t is None:
+        return ""
+    v = dataclasses.asdict(t.violations)
     lines = [
         "",
         "timing checks at 0.02 s (violations: " + ", ".join(f"{k} {n}" for k, n in v.items()) + ")",
     ]
-    for name, f in t["freshness"].items():
+    for name, f in t.freshness.items():
         lines.append(
-            f"  {name:<10} age p50 {f['age_p50_us']} µs, max {f['age_max_us']} µs "
-            f"(stale > {f['stale_limit_us']} µs: {f['stale_ticks']} ticks)"
+            f"  {name:<10} age p50 {f.age_p50_us} µs, max {f.age_max_us} µs "
+            f"(stale > {f.stale_limit_us} µs: {f.stale_ticks} ticks)"
         )
-    for direction, u in t["uart"].items():
-        fit = (
-            "fits"
-            if u.get("schedule_fits", True)
-            else "DOES NOT FIT: " + ", ".join(u.get("does_not_fit", []))
-        )
+    for direction, u in t.uart.items():
         lines.append(
-            f"  UART {direction:<16} max {u['max_bytes_per_tick']} B/tick of "
-            f"{u['budget_bytes_per_tick']} B; schedule {fit}; over-budget ticks "
-            f"{u['over_budget_ticks']}, dropped {u['dropped_bytes']} B"
+            f"  UART {direction:<16} max {u.max_bytes_per_tick} B/tick of "
+            f"{u.budget_bytes_per_tick} B; schedule {_fit(u.schedule_fits, u.does_not_fit)}; "
+            f"over-budget ticks {u.over_budget_ticks}, dropped {u.dropped_bytes} B"
         )
-    c = t["can"]
-    fit = (
-        "fits"
-        if c.get("schedule_fits", True)
-        else "DOES NOT FIT: " + ", ".join(c.get("does_not_fit", []))
-    )
+    c = t.can
     lines.append(
-        f"  CAN bus load max {100 * c['max_load']:.1f}% mean {100 * c['mean_load']:.1f}%; "
-        f"schedule {fit}; over-budget ticks {c['over_budget_ticks']}"
+        f"  CAN bus load max {100 * c.max_load:.1f}% mean {100 * c.mean_load:.1f}%; "
+        f"schedule {_fit(c.schedule_fits, c.does_not_fit)}; "
+        f"over-budget ticks {c.over_budget_ticks}"
     )
-    d = t["deadline"]
-    lines.append(f"  PWM deadline misses {d['pwm_deadline_misses']} of {d['ticks_checked']} ticks")
+    d = t.deadline
+    lines.append(f"  PWM deadline misses {d.pwm_deadline_misses} of {d.ticks_checked} ticks")
     return "\n".join(lines)

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 from firmware_py.signals import CONTROL_PERIOD_US
 from firmware_py.stm32.hal import CanPort
-from hil_bridge.links import EmulatedCanNode
+from hil_bridge.ports.can_emulated import EmulatedCanNode
 from protocols.can_codec import CanReceiver, CanTransmitter, merge_pwm
 from protocols.frames import CanFrame
 from sim_plant.dynamics import PlantState

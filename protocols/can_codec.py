@@ -26,7 +26,7 @@ from __future__ import annotations
 import functools
 import math
 import re
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
 from importlib.resources import as_file, files
 from typing import Any
@@ -450,6 +450,8 @@ class CanRxCounters:
 
 _RX_COUNTER_NAMES = tuple(f.name for f in fields(CanRxCounters))  # in field order
 
+CanListener = Callable[[DecodedCanFrame], None]  # called with each accepted frame
+
 
 class CanReceiver:
     """Per-id E2E receiver of one node; pure (no I/O).
@@ -457,6 +459,9 @@ class CanReceiver:
     ``accept`` lists the message names this node listens to (its acceptance filter):
     frames of other DBC messages are ignored and counted in ``filtered``; ids not in the
     DBC are counted in ``unknown_id``. With ``accept=None`` every DBC message is accepted.
+
+    Listeners (:meth:`add_listener`, python-can's ``Listener`` idea) are called with each
+    frame that passed every check, in order, instead of wrapping :meth:`feed`.
     """
 
     def __init__(self, accept: Iterable[str] | None = None, db: CanDatabase | None = None) -> None:
@@ -470,6 +475,19 @@ class CanReceiver:
         self.unknown_id = 0
         self.filtered = 0
         self.last_drop = ""
+        self._listeners: tuple[CanListener, ...] = ()
+
+    def add_listener(self, listener: CanListener) -> None:
+        """Call ``listener(decoded)`` with every accepted frame, after the counters are
+        updated and before :meth:`feed` returns it; dropped and filtered frames are not
+        passed. Listeners are called in the order they were added."""
+        self._listeners = (*self._listeners, listener)
+
+    def remove_listener(self, listener: CanListener) -> None:
+        """Stop calling ``listener`` (ValueError when it was not added)."""
+        listeners = list(self._listeners)
+        listeners.remove(listener)
+        self._listeners = tuple(listeners)
 
     def counters(self, name: str) -> CanRxCounters:
         """A snapshot of the counters of message ``name``."""
@@ -532,7 +550,7 @@ class CanReceiver:
                 )
                 return None
         c.frames_ok += 1
-        return DecodedCanFrame(
+        decoded = DecodedCanFrame(
             timestamp_us,
             layout.name,
             arbitration_id,
@@ -540,6 +558,10 @@ class CanReceiver:
             dict(zip(layout.signal_names, raw, strict=True)),
             lost,
         )
+        if self._listeners:  # one test when nobody listens: the hot path stays as it was
+            for listener in self._listeners:
+                listener(decoded)
+        return decoded
 
 
 def merge_pwm(

@@ -3,17 +3,11 @@
 ``render_icd()`` returns ``docs/icd.md`` as text: every message on every link with
 direction, rate and real worst-case frame size, the DBC's frames and signals, and the
 per-tick budget tables. The file is never edited by hand; a test asserts it equals the
-rendering. ``add_arguments``/``run`` are the command-line front end (``--out`` writes the
-file, ``--check`` compares and exits 1 with a diff): the only part of ``protocols`` that
-touches files, at the user's request.
+rendering. Nothing here touches files: the command-line front end (``--out`` writes the
+file, ``--check`` compares it) is ``hil_bridge.commands.icd``.
 """
 
 from __future__ import annotations
-
-import argparse
-import difflib
-import sys
-from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -580,42 +574,3 @@ def render_icd() -> str:
         "",
     ]
     return "\n".join(L)
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of ``tasr-fil icd``: ``--out FILE`` or ``--check FILE`` (else print)."""
-    group = parser.add_mutually_exclusive_group()
-    group.add_argument("--out", type=Path, metavar="FILE", help="write the ICD to FILE")
-    group.add_argument(
-        "--check",
-        type=Path,
-        metavar="FILE",
-        help="exit 1 with a diff if FILE differs from the ICD the code renders",
-    )
-
-
-def run(args: argparse.Namespace) -> int:
-    """Run ``tasr-fil icd``; returns the exit status."""
-    text = render_icd()
-    if args.check is not None:
-        try:
-            current = Path(args.check).read_text(encoding="utf-8")
-        except OSError as err:
-            print(f"icd: cannot read {args.check}: {err}", file=sys.stderr)
-            return 1
-        if current == text:
-            return 0
-        diff = difflib.unified_diff(
-            current.splitlines(keepends=True),
-            text.splitlines(keepends=True),
-            fromfile=str(args.check),
-            tofile="rendered by protocols/icd.py",
-        )
-        sys.stderr.write(f"icd: {args.check} differs from the code; regenerate with --out\n")
-        sys.stderr.writelines(diff)
-        return 1
-    if args.out is not None:
-        Path(args.out).write_text(text, encoding="utf-8")
-        return 0
-    sys.stdout.write(text)
-    return 0

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import hashlib
 import struct
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field, fields, replace
 from enum import StrEnum
 
@@ -241,6 +241,9 @@ class Received:
     frame: bytes  # the raw frame
 
 
+MavlinkListener = Callable[[Received], None]  # called with each accepted frame
+
+
 @dataclass(slots=True)
 class MavlinkRxCounters:
     """What the receiver saw; every dropped frame is counted under exactly one kind.
@@ -338,6 +341,9 @@ class MavlinkReceiver:
     ``require_signed`` must be empty. Addressed messages must target (``system_id``,
     ``component_id``); a target component of 0 (all components) is accepted.
     MAVLink 1 frames (0xFE) are not part of the link and are skipped as bytes.
+
+    Listeners (:meth:`add_listener`, python-can's ``Listener`` idea) are called with each
+    frame that passed every check, in order, instead of wrapping :meth:`feed`.
     """
 
     def __init__(
@@ -378,6 +384,22 @@ class MavlinkReceiver:
         self._c = MavlinkRxCounters()
         self._rescan = ""  # set by _accept: "frame" or "signature" — what to rescan
         self.last_drop = ""  # why the most recent frame was dropped (diagnostics)
+        self._listeners: tuple[MavlinkListener, ...] = ()
+
+    def add_listener(self, listener: MavlinkListener) -> None:
+        """Call ``listener(received)`` with every frame that passed every check.
+
+        Called at the end of :meth:`feed`, once the chunk is consumed, with the frames it
+        returns, in order (a listener that raises leaves the receiver consistent);
+        dropped frames are not passed. Listeners are called in the order they were added.
+        """
+        self._listeners = (*self._listeners, listener)
+
+    def remove_listener(self, listener: MavlinkListener) -> None:
+        """Stop calling ``listener`` (ValueError when it was not added)."""
+        listeners = list(self._listeners)
+        listeners.remove(listener)
+        self._listeners = tuple(listeners)
 
     @property
     def counters(self) -> MavlinkRxCounters:
@@ -470,6 +492,10 @@ class MavlinkReceiver:
                 out.append(got)
         del buf[:pos]
         self._bad_until = max(0, self._bad_until - pos)
+        if self._listeners:  # one test when nobody listens: the hot path stays as it was
+            for got in out:
+                for listener in self._listeners:
+                    listener(got)
         return out
 
     def _accept(self, frame: bytes, spec: _Spec, signed: bool) -> Received | None:

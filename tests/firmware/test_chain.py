@@ -9,14 +9,15 @@ import pytest
 from firmware_py.signals import Measurement, Reference
 from firmware_py.stm32.allocation import allocate
 from firmware_py.stm32.chain import FixedControlChain
-from hil_bridge import closed_loop, scenario
-from hil_bridge.closed_loop import RunResult
+from hil_bridge import config
+from hil_bridge.modes import inprocess
+from hil_bridge.summary import RunResult
 
 
 @cache
 def _run(*overrides: str) -> RunResult:
-    return closed_loop.run(
-        scenario.load("spiral").with_overrides(
+    return inprocess.run(
+        config.load("spiral").with_overrides(
             ("firmware=fixed", "actuators=full", "output.figures=false", *overrides)
         )
     )

@@ -30,15 +30,17 @@ from firmware_py.stm32.binding import (
 )
 from firmware_py.stm32.control_q import control_step_q, observer_step_q
 from firmware_py.stm32.qformats import Sat
-from hil_bridge import closed_loop, reproduce, scenario
+from hil_bridge import config
+from hil_bridge.commands import reproduce
+from hil_bridge.modes import inprocess
 
 
 def recorded(name: str, kind: str, duration_s: float) -> list[tuple[Measurement, Reference]]:
     """Inputs of a float closed-loop run at β = 5 (ideal sensors)."""
-    scn = scenario.load(name).with_overrides(
+    scn = config.load(name).with_overrides(
         ["beta=5", f"controller={kind}", f"duration_s={duration_s}", "output.figures=false"]
     )
-    return reproduce.recorded_inputs(closed_loop.run(scn))
+    return reproduce.recorded_inputs(inprocess.run(scn))
 
 
 @dataclass

@@ -9,17 +9,18 @@ import pytest
 
 from firmware_py.stm32.binding import FixedControlLaw
 from firmware_py.stm32.qformats import Sat
-from hil_bridge import closed_loop, scenario
+from hil_bridge import assembly, config
 from hil_bridge.cli import main
-from hil_bridge.cmd_vectors import trace_run
+from hil_bridge.commands.vectors import trace_run
 from hil_bridge.errors import ScenarioError
+from hil_bridge.modes import inprocess
 
 AXES = ("x", "y", "z", "theta")
 FLOOR = {"x": 1e-3, "y": 1e-3, "z": 1e-3, "theta": 1e-3}  # [m, m, m, rad]
 
 
-def _scn(name: str, *overrides: str) -> scenario.Scenario:
-    return scenario.load(name).with_overrides(["beta=5", "output.figures=false", *overrides])
+def _scn(name: str, *overrides: str) -> config.Config:
+    return config.load(name).with_overrides(["beta=5", "output.figures=false", *overrides])
 
 
 @pytest.mark.parametrize(
@@ -32,8 +33,8 @@ def _scn(name: str, *overrides: str) -> scenario.Scenario:
     ],
 )
 def test_settled_rms_matches_the_float_model(name: str, kind: str) -> None:
-    ref = closed_loop.run(_scn(name, f"controller={kind}", "firmware=float")).summary
-    fix = closed_loop.run(_scn(name, f"controller={kind}", "firmware=fixed")).summary
+    ref = inprocess.run(_scn(name, f"controller={kind}", "firmware=float")).summary.as_dict()
+    fix = inprocess.run(_scn(name, f"controller={kind}", "firmware=fixed")).summary.as_dict()
     assert fix["firmware"] == "fixed"
     for axis in AXES:
         want = ref["rms_settled"][axis]
@@ -52,7 +53,7 @@ def test_no_q_format_clamps_on_the_paper_s_runs(name: str, kind: str) -> None:
 
 
 def test_the_registry_builds_the_fixed_control_law_for_ideal_actuators() -> None:
-    fw = closed_loop.make_firmware(_scn("spiral", "firmware=fixed", "actuators=ideal"))
+    fw = assembly.make_control_law(_scn("spiral", "firmware=fixed", "actuators=ideal"))
     assert type(fw) is FixedControlLaw
 
 

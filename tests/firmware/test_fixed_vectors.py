@@ -22,7 +22,8 @@ from firmware_py.stm32.vectors import (
     params_to_json,
     replay,
 )
-from hil_bridge import closed_loop, scenario
+from hil_bridge import config
+from hil_bridge.modes import inprocess
 from hil_bridge.cli import main
 
 SETS = ["--set", "beta=5", "--set", "duration_s=6"]
@@ -57,10 +58,10 @@ def test_replay_is_bit_for_bit(exported: Path) -> None:
 
 def test_vectors_are_the_runner_s_run(exported: Path) -> None:
     # the exported ticks are the closed-loop runner's ticks: same τ, tick for tick
-    scn = scenario.load("raster").with_overrides(
+    scn = config.load("raster").with_overrides(
         ["beta=5", "duration_s=6", "firmware=fixed", "output.figures=false"]
     )
-    series = closed_loop.run(scn).series
+    series = inprocess.run(scn).series
     gv = load_vectors(exported)
     i_u, i_r = HEADER.index("out.tau_u:Q8.23"), HEADER.index("out.tau_r:Q3.28")
     assert [row[i_u] / (1 << FORCE_FRAC) for row in gv.rows] == list(series.col("tau_u"))

@@ -7,14 +7,15 @@ from pathlib import Path
 
 import numpy as np
 
-from hil_bridge import closed_loop, outputs, scenario
+from hil_bridge import config, outputs
+from hil_bridge.modes import inprocess
 
 
 def _write(tmp: Path, *overrides: str) -> Path:
-    scn = scenario.load("spiral").with_overrides(
+    scn = config.load("spiral").with_overrides(
         ("duration_s=20", "output.figures=false", *overrides)
     )
-    outputs.write_run(closed_loop.run(scn), tmp)
+    outputs.write_run(inprocess.run(scn), tmp)
     return tmp
 
 

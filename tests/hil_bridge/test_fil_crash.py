@@ -14,7 +14,7 @@ import pytest
 from mcap.records import Chunk, Message
 from mcap.stream_reader import StreamReader, breakup_chunk
 
-from hil_bridge.cmd_replay import replay
+from hil_bridge.commands.replay import replay
 from hil_bridge.errors import RecordingError
 from hil_bridge.recording import read_messages, recover, summarize
 

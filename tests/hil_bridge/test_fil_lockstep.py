@@ -9,25 +9,26 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
 from firmware_py.stm32.app import State, failsafe_pulses
-from hil_bridge import closed_loop, fil, scenario
+from hil_bridge import config
+from hil_bridge.modes import inprocess, lockstep
 from protocols.mavlink_codec import STM32_COMPONENT_ID, STM32_SYSTEM_ID, jetson_encoder
 from protocols.mavlink_messages import CommandLong
 
 
-def _scn(name: str, *overrides: str) -> scenario.Scenario:
-    return scenario.load(name).with_overrides(("output.figures=false", *overrides))
+def _scn(name: str, *overrides: str) -> config.Config:
+    return config.load(name).with_overrides(("output.figures=false", *overrides))
 
 
 @cache
-def _fil(name: str, *overrides: str) -> fil.FilResult:
-    return fil.run(_scn(name, *overrides), None, None)
+def _fil(name: str, *overrides: str) -> lockstep.LockstepResult:
+    return lockstep.run(_scn(name, *overrides), None, None)
 
 
 @pytest.mark.parametrize("name", ["spiral", "raster"])
 @pytest.mark.parametrize("beta", [1, 5])
 def test_ideal_links_reproduce_the_inprocess_loop_within_1_percent(name: str, beta: int) -> None:
     common = ("firmware=fixed", f"beta={beta}", "duration_s=60")
-    ref = closed_loop.run(_scn(name, *common)).summary
+    ref = inprocess.run(_scn(name, *common)).summary
     got = _fil(name, *common, "link.ideal=true").run.summary
     for window in ("rms", "rms_settled"):
         for axis, value in ref[window].items():
@@ -52,13 +53,13 @@ def test_default_links_track_and_pass_every_timing_check() -> None:
 
 def test_uart_outage_sends_the_firmware_to_failsafe_and_it_stays_there() -> None:
     res = _fil("spiral", "firmware=fixed", "duration_s=4", "faults.uart_outage=[1.0, 2.0]")
-    states = [r.state for r in res.fil.reports]
+    states = [r.state for r in res.rig.reports]
     assert states[10] is State.TRACKING
     first_fs = states.index(State.FAILSAFE)
     # the position fix (500 ms limit) or the reference (200 ms) ages out after t = 1 s
-    assert 1.0 < res.fil.reports[first_fs].t_us / 1e6 < 1.6
+    assert 1.0 < res.rig.reports[first_fs].t_us / 1e6 < 1.6
     assert all(s is State.FAILSAFE for s in states[first_fs:])  # latched until disarm
-    assert all(r.pulses_us == failsafe_pulses() for r in res.fil.reports[first_fs:])
+    assert all(r.pulses_us == failsafe_pulses() for r in res.rig.reports[first_fs:])
     summary = res.run.summary
     assert summary["firmware_state"]["failsafe_entries"] == 1
     assert summary["timing"]["violations"]["freshness"] > 0
@@ -76,7 +77,7 @@ def test_can_faults_are_dropped_and_counted_and_the_run_survives() -> None:
 
 
 def test_unsigned_command_is_refused_and_counted_signed_one_accepted() -> None:
-    f = fil.build(_scn("spiral", "firmware=float", "duration_s=2"))
+    f = lockstep.build(_scn("spiral", "firmware=float", "duration_s=2"))
     unsigned = jetson_encoder(signing=None, signed_messages=())
     disarm = CommandLong.arm_disarm(False, STM32_SYSTEM_ID, STM32_COMPONENT_ID)
 

@@ -6,7 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from hil_bridge import fil, scenario
+from hil_bridge import config
+from hil_bridge.modes import lockstep
 from hil_bridge.recording import read_messages
 
 # seeded processes on every path: sensor noise, UART jitter, CAN frame drops
@@ -18,11 +19,11 @@ NOISY = (
 FILES = ("run.mcap", "run.tlog", "run.log")
 
 
-def record(out: Path, *overrides: str) -> fil.FilResult:
+def record(out: Path, *overrides: str) -> lockstep.LockstepResult:
     """A short lockstep run of the spiral written into ``out``."""
-    scn = scenario.load("spiral").with_overrides(("duration_s=3", *overrides))
+    scn = config.load("spiral").with_overrides(("duration_s=3", *overrides))
     out.mkdir(parents=True, exist_ok=True)
-    return fil.run(scn, None, out)
+    return lockstep.run(scn, None, out)
 
 
 @pytest.fixture(scope="module")
@@ -51,7 +52,7 @@ def test_same_seed_byte_identical_files(runs: dict[str, Path], name: str) -> Non
     b = (runs["b"] / name).read_bytes()
     assert len(a) > 1000
     assert a == b
-    assert fil.recording_digest(runs["a"] / name) == fil.recording_digest(runs["b"] / name)
+    assert (runs["a"] / name).read_bytes() == (runs["b"] / name).read_bytes()
 
 
 def test_seeded_processes_are_on(runs: dict[str, Path]) -> None:

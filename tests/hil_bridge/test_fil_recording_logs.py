@@ -14,8 +14,9 @@ from pathlib import Path
 import can
 import pytest
 
-from hil_bridge import fil, scenario
-from hil_bridge.cmd_replay import mavlink_frames
+from hil_bridge import config
+from hil_bridge.commands.replay import mavlink_frames
+from hil_bridge.modes import lockstep
 from hil_bridge.recording import read_messages
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
@@ -39,8 +40,8 @@ print(json.dumps(counts))
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("logs")
-    scn = scenario.load("spiral").with_overrides(("duration_s=3",))
-    fil.run(scn, None, out)
+    scn = config.load("spiral").with_overrides(("duration_s=3",))
+    lockstep.run(scn, None, out)
     return out
 
 

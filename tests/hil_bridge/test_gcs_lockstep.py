@@ -13,9 +13,10 @@ from pymavlink.dialects.v20 import common as mavlink2
 from firmware_py.jetson.node import JetsonNode
 from firmware_py.signals import CONTROL_PERIOD_US
 from firmware_py.stm32.app import State
-from hil_bridge import closed_loop, fil, scenario
-from hil_bridge.gcs import GcsEndpoint
-from hil_bridge.links import UartPair
+from hil_bridge import assembly, config
+from hil_bridge.modes import lockstep
+from hil_bridge.ports.gcs import GcsEndpoint
+from hil_bridge.ports.uart_emulated import UartPair
 from hil_bridge.scheduler import VirtualClock
 from protocols.mavlink_codec import (
     DEFAULT_SIGNING_KEY,
@@ -31,7 +32,7 @@ GCS_SYSTEM, GCS_COMPONENT = 255, 190  # QGroundControl's ids
 
 @dataclass
 class Rig:
-    f: fil.Fil
+    f: lockstep.LockstepRig
     gcs: GcsEndpoint
     station: socket.socket  # the ground station's socket
     encoder: MavlinkEncoder
@@ -58,17 +59,17 @@ class Rig:
 
 @pytest.fixture
 def rig() -> Iterator[Rig]:
-    scn = scenario.load("spiral").with_overrides(
+    scn = config.load("spiral").with_overrides(
         ["duration_s=10", "link.telemetry=full", "link.uart.baud=460800"]
     )
-    f = fil.build(scn)
+    f = lockstep.build(scn)
     station = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     station.bind(("127.0.0.1", 0))
     station.setblocking(False)
     gcs = GcsEndpoint(f"udpout:127.0.0.1:{station.getsockname()[1]}")
     # the wiring fil.build gets when gcs.url is set
     f.jetson.gcs_out, f.jetson.gcs_in = gcs.forward, gcs.poll
-    phase = scn["link.stm32_phase_us"]
+    phase = scn.link.stm32_phase_us
 
     def stm32_task(now: int) -> None:
         report = f.app.tick()
@@ -133,7 +134,7 @@ def test_signed_disarm_then_arm_take_effect(rig: Rig) -> None:
 def test_jetson_with_signing_off_sends_unsigned_frames() -> None:
     clock = VirtualClock()
     uart = UartPair(115_200, clock=clock, ideal=True)
-    planner = closed_loop.make_planner(scenario.load("spiral"))
+    planner = assembly.make_planner(config.load("spiral"))
     jetson = JetsonNode(planner, clock, uart.a, None)
     jetson.tick()
     got = stm32_receiver(key=None).feed(uart.b.read())

@@ -9,7 +9,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-from hil_bridge import realtime, scenario
+from hil_bridge import config
+from hil_bridge.modes import realtime
 from protocols.mavlink_codec import DEFAULT_SIGNING_KEY
 
 GCS_SCRIPT = r"""
@@ -84,7 +85,7 @@ def test_ground_station_sees_telemetry_and_only_signed_commands_act(tmp_path: Pa
     )
     try:
         port = int(_line(proc, "PORT", 30.0))
-        scn = scenario.load("spiral").with_overrides(
+        scn = config.load("spiral").with_overrides(
             [
                 "mode=realtime",
                 "duration_s=5",
@@ -105,7 +106,7 @@ def test_ground_station_sees_telemetry_and_only_signed_commands_act(tmp_path: Pa
     assert not result["disarmed_by_unsigned"]
     assert result["disarmed_by_signed"]
     assert result["rearmed_by_signed"]
-    links = rr.run.summary["links"]
-    assert links["uart_jetson_to_stm32"]["receiver"]["unsigned"] == 1
+    links = rr.run.summary.as_dict()["realtime"]["links"]
+    assert links["stm32_mavlink_receiver"]["unsigned"] == 1
     assert links["gcs"]["bytes_in"] > 0 and links["gcs"]["bytes_out"] > 0
-    assert rr.run.summary["firmware_state"]["final"] == "TRACKING"
+    assert rr.run.summary.as_dict()["firmware_state"]["final"] == "TRACKING"

@@ -11,16 +11,17 @@ from typing import Any
 import pytest
 
 from firmware_py.stm32.app import State
-from hil_bridge import cli, fil, scenario
-from hil_bridge.cmd_inspect import inspect
+from hil_bridge import cli, config
+from hil_bridge.commands.inspect import inspect
+from hil_bridge.modes import lockstep
 from hil_bridge.recording import read_messages, summarize
 
 
 @pytest.fixture(scope="module")
-def outage(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, fil.FilResult]:
+def outage(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, lockstep.LockstepResult]:
     """4 s spiral, noisy fix, the Jetson's UART cut from 1.5 s: TRACKING → FAILSAFE."""
     out = tmp_path_factory.mktemp("inspect")
-    scn = scenario.load("spiral").with_overrides(
+    scn = config.load("spiral").with_overrides(
         (
             "duration_s=4",
             "settle_s=1",
@@ -28,22 +29,24 @@ def outage(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, fil.FilResul
             "faults.uart_outage=[1.5, 10.0]",
         )
     )
-    return out / "run.mcap", fil.run(scn, None, out)
+    return out / "run.mcap", lockstep.run(scn, None, out)
 
 
 @pytest.fixture(scope="module")
-def summary(outage: tuple[Path, fil.FilResult]) -> dict[str, Any]:
+def summary(outage: tuple[Path, lockstep.LockstepResult]) -> dict[str, Any]:
     return inspect(outage[0])
 
 
-def test_scenario_and_ticks(summary: dict[str, Any], outage: tuple[Path, fil.FilResult]) -> None:
+def test_scenario_and_ticks(
+    summary: dict[str, Any], outage: tuple[Path, lockstep.LockstepResult]
+) -> None:
     scn = outage[1].run.scenario
     s = summary["scenario"]
     assert (s["name"], s["source"], s["firmware"], s["seed"]) == (
-        scn["name"],
+        scn.name,
         scn.source,
-        scn["firmware"],
-        scn["seed"],
+        scn.firmware,
+        scn.seed,
     )
     assert s["error"] is None
     assert summary["ticks"] == {
@@ -57,18 +60,18 @@ def test_scenario_and_ticks(summary: dict[str, Any], outage: tuple[Path, fil.Fil
 
 
 def test_rms_equals_the_run_summary(
-    summary: dict[str, Any], outage: tuple[Path, fil.FilResult]
+    summary: dict[str, Any], outage: tuple[Path, lockstep.LockstepResult]
 ) -> None:
-    run = outage[1].run.summary
+    run = outage[1].run.summary.as_dict()
     assert summary["rms"]["whole"] == run["rms"]  # exactly: same samples, same reduction
     assert summary["rms"]["settled"] == run["rms_settled"]
     assert summary["rms"]["settle_s"] == 1.0
 
 
 def test_state_timeline_matches_the_firmware_reports(
-    summary: dict[str, Any], outage: tuple[Path, fil.FilResult]
+    summary: dict[str, Any], outage: tuple[Path, lockstep.LockstepResult]
 ) -> None:
-    reports = outage[1].fil.reports
+    reports = outage[1].rig.reports
     assert summary["states"]["ticks"] == dict(Counter(r.state.name for r in reports))
     expected = [
         {"tick": k, "t_s": k * 0.02, "from": a.state.name, "to": b.state.name}
@@ -84,9 +87,9 @@ def test_state_timeline_matches_the_firmware_reports(
 
 
 def test_timing_matches_the_run_summary(
-    summary: dict[str, Any], outage: tuple[Path, fil.FilResult]
+    summary: dict[str, Any], outage: tuple[Path, lockstep.LockstepResult]
 ) -> None:
-    timing = outage[1].run.summary["timing"]
+    timing = outage[1].run.summary.as_dict()["timing"]
     t = summary["timing"]
     assert t["ticks"] == 200
     for d in ("jetson_to_stm32", "stm32_to_jetson"):
@@ -107,7 +110,7 @@ def test_timing_matches_the_run_summary(
     assert t["can"]["ticks_counted"] == 199  # the last tick's frames were still on the bus
 
 
-def test_timing_can_bits_count_the_whole_tick(outage: tuple[Path, fil.FilResult]) -> None:
+def test_timing_can_bits_count_the_whole_tick(outage: tuple[Path, lockstep.LockstepResult]) -> None:
     path = outage[0]
     bits: dict[int, int] = {}
     for _, _, m in read_messages(path, ["/can/frames"]):
@@ -119,7 +122,9 @@ def test_timing_can_bits_count_the_whole_tick(outage: tuple[Path, fil.FilResult]
     assert [recorded[k] for k in complete] == [bits[k] for k in complete]
 
 
-def test_topics_match_the_file(summary: dict[str, Any], outage: tuple[Path, fil.FilResult]) -> None:
+def test_topics_match_the_file(
+    summary: dict[str, Any], outage: tuple[Path, lockstep.LockstepResult]
+) -> None:
     path = outage[0]
     seen: dict[str, list[int]] = {}
     for topic, t_ns, _ in read_messages(path):
@@ -134,7 +139,7 @@ def test_topics_match_the_file(summary: dict[str, Any], outage: tuple[Path, fil.
     assert summary["messages"] == summarize(path)["message_count"]
 
 
-def test_last_tick(summary: dict[str, Any], outage: tuple[Path, fil.FilResult]) -> None:
+def test_last_tick(summary: dict[str, Any], outage: tuple[Path, lockstep.LockstepResult]) -> None:
     *_, (_, _, last) = read_messages(outage[0], ["/tick"])
     assert summary["last_tick"]["index"] == 199
     assert summary["last_tick"]["t_s"] == last["t_s"]
@@ -143,7 +148,7 @@ def test_last_tick(summary: dict[str, Any], outage: tuple[Path, fil.FilResult]) 
 
 
 def test_text_output(
-    outage: tuple[Path, fil.FilResult], capsys: pytest.CaptureFixture[str]
+    outage: tuple[Path, lockstep.LockstepResult], capsys: pytest.CaptureFixture[str]
 ) -> None:
     assert cli.main(["inspect", str(outage[0])]) == 0
     text = capsys.readouterr().out
@@ -157,7 +162,7 @@ def test_text_output(
 
 
 def test_json_output(
-    outage: tuple[Path, fil.FilResult],
+    outage: tuple[Path, lockstep.LockstepResult],
     summary: dict[str, Any],
     capsys: pytest.CaptureFixture[str],
 ) -> None:
@@ -166,8 +171,8 @@ def test_json_output(
 
 
 def test_short_run_has_no_settled_window(tmp_path: Path) -> None:
-    scn = scenario.load("spiral").with_overrides(("duration_s=1",))
-    fil.run(scn, None, tmp_path)
+    scn = config.load("spiral").with_overrides(("duration_s=1",))
+    lockstep.run(scn, None, tmp_path)
     s = inspect(tmp_path / "run.mcap")
     assert s["rms"]["settled"] == {"x": None, "y": None, "z": None, "theta": None}
     assert all(v is not None and v > 0 for v in s["rms"]["whole"].values())

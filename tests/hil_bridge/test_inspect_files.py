@@ -8,23 +8,24 @@ from pathlib import Path
 
 import pytest
 
-from hil_bridge import cli, fil, scenario
-from hil_bridge.cmd_inspect import (
+from hil_bridge import cli, config
+from hil_bridge.commands.inspect import inspect
+from hil_bridge.commands.inspect_scan import (
     RecordingScan,
     check_mcap,
-    inspect,
     scenario_from_metadata,
     sibling_recovered,
 )
 from hil_bridge.errors import RecordingError
+from hil_bridge.modes import lockstep
 from hil_bridge.recording import read_messages, recover, summarize
 
 
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("files")
-    scn = scenario.load("spiral").with_overrides(("duration_s=6", "seed=3"))
-    fil.run(scn, None, out)
+    scn = config.load("spiral").with_overrides(("duration_s=6", "seed=3"))
+    lockstep.run(scn, None, out)
     return out / "run.mcap"
 
 
@@ -111,7 +112,7 @@ def test_scenario_round_trip(recording: Path) -> None:
     recorded = json.loads(meta["scenario"]["json"])
     assert json.loads(json.dumps(rebuilt.to_dict(), sort_keys=True)) == recorded
     assert rebuilt.source == meta["scenario"]["source"] == "spiral"
-    assert rebuilt["seed"] == 3 and rebuilt["duration_s"] == 6.0
+    assert rebuilt.seed == 3 and rebuilt.duration_s == 6.0
     assert any(v is None for v in recorded.values())  # derived keys were recorded as null
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from hil_bridge.errors import FrameError, LinkConfigError
-from hil_bridge.links import CanFilter, EmulatedCanBus, EmulatedCanNode
+from hil_bridge.ports.can_emulated import CanFilter, EmulatedCanBus, EmulatedCanNode
 from hil_bridge.scheduler import VirtualClock
 from protocols.frames import CanFrame
 from protocols.timing import can_budget_bits, can_frame_bits, can_frame_time_ns

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hil_bridge.links import CanNodeStats, EmulatedCanBus, EmulatedCanNode
+from hil_bridge.ports.can_emulated import CanNodeStats, EmulatedCanBus, EmulatedCanNode
 from hil_bridge.scheduler import VirtualClock
 from protocols.frames import CanFrame
 

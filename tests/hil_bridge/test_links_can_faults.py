@@ -5,7 +5,8 @@ from __future__ import annotations
 import pytest
 
 from hil_bridge.errors import LinkConfigError
-from hil_bridge.links import CanFault, EmulatedCanBus, EmulatedCanNode, FaultKind
+from hil_bridge.ports.can_emulated import EmulatedCanBus, EmulatedCanNode
+from hil_bridge.ports.can_faults import CanFault, FaultKind
 from hil_bridge.scheduler import VirtualClock
 from protocols.frames import CanFrame
 from protocols.timing import can_frame_time_ns

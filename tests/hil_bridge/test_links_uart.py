@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from hil_bridge.errors import LinkConfigError, LinkError
-from hil_bridge.links import EmulatedUartLink, UartPair
+from hil_bridge.ports.uart_emulated import EmulatedUartLink, UartPair
 from hil_bridge.scheduler import VirtualClock
 from protocols.timing import uart_budget_bytes, uart_byte_time_ns
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hil_bridge.links import EmulatedUartLink
+from hil_bridge.ports.uart_emulated import EmulatedUartLink
 from hil_bridge.scheduler import VirtualClock
 from protocols.timing import uart_byte_time_ns
 

@@ -6,17 +6,18 @@ from __future__ import annotations
 
 import pytest
 
-from hil_bridge import realtime, scenario
+from hil_bridge import config
+from hil_bridge.modes import realtime
 from hil_bridge.errors import RealtimeChildError
-from hil_bridge.transports import PtySerialPair
+from hil_bridge.ports.pty import PtySerialPair
 from protocols.mavlink_codec import DEFAULT_SIGNING_KEY, stm32_receiver
 from protocols.mavlink_messages import PositionTargetLocalNed, VisionPositionEstimate
 
 TICKS = 50
 
 
-def _scn(*overrides: str) -> scenario.Scenario:
-    return scenario.load("spiral").with_overrides(
+def _scn(*overrides: str) -> config.Config:
+    return config.load("spiral").with_overrides(
         ["mode=realtime", "duration_s=1", "output.figures=false", *overrides]
     )
 
@@ -24,20 +25,20 @@ def _scn(*overrides: str) -> scenario.Scenario:
 def test_loop_url_as_the_uart_device_runs_the_world_without_a_firmware_process() -> None:
     # pyserial's loop:// refuses a write longer than its write timeout at the port's baud
     rr = realtime.run(_scn('link.uart.port="loop://"', "link.uart.baud=921600"))
-    s = rr.run.summary
-    rt = s["timing"]["realtime"]
+    s = rr.run.summary.as_dict()
+    rt = s["realtime"]["timing"]
     assert rt["firmware_process"] is False
     assert rt["stm32"] is None
-    assert rt["links"]["uart"] == "device"
-    assert rt["links"]["uart_world"] == "device loop://"
+    assert rt["transports"]["uart"] == "device"
+    assert rt["transports"]["uart_world"] == "device loop://"
     assert rt["world"]["ticks"] == TICKS
-    assert "firmware_state" not in s
+    assert s["firmware_state"] is None
     # the Jetson's own frames came back through the device: not for its receiver, except
     # its HEARTBEAT, which is valid in both directions
-    rx = s["links"]["uart_stm32_to_jetson"]["receiver"]
+    rx = s["realtime"]["links"]["jetson_mavlink_receiver"]
     assert rx["unknown_id"] > 0
-    assert set(s["links"]["jetson"]["telemetry"]) <= {"HEARTBEAT"}
-    assert s["timing"]["uart"]["stm32_to_jetson"]["measured"] is False
+    assert set(s["realtime"]["links"]["jetson"]["telemetry"]) <= {"HEARTBEAT"}
+    assert rt["measured"]["uart_stm32_to_jetson"] is False
     # no firmware: no PWM, and the deadline check never armed
     assert s["timing"]["deadline"]["pwm_ticks_received"] == 0
     assert s["timing"]["deadline"]["ticks_checked"] == 0
@@ -53,13 +54,13 @@ def test_a_pty_path_as_the_uart_device_carries_the_jetson_stream() -> None:
             data += chunk
     finally:
         board.close()
-    assert rr.run.summary["timing"]["realtime"]["firmware_process"] is False
+    assert rr.run.summary.as_dict()["realtime"]["timing"]["firmware_process"] is False
     got = [r.message for r in stm32_receiver(key=DEFAULT_SIGNING_KEY).feed(data)]
     refs = [m for m in got if isinstance(m, PositionTargetLocalNed)]
     fixes = [m for m in got if isinstance(m, VisionPositionEstimate)]
     assert len(refs) == TICKS  # one reference per tick, signed with the link key
     assert len(fixes) >= TICKS - 1
-    sent = rr.run.summary["links"]["uart_jetson_to_stm32"]["bytes_written"]
+    sent = rr.run.summary.as_dict()["links"]["uart_jetson_to_stm32"]["bytes_written"]
     assert sent == len(data)
 
 

@@ -8,16 +8,16 @@ import numpy as np
 import pytest
 
 from hil_bridge.errors import LinkConfigError
-from hil_bridge.rt_clock import (
+from hil_bridge.pacer import (
     CONTROL_PERIOD_NS,
     PacerParams,
     TickPacer,
-    WallClock,
     deadline_ns,
     jitter_stats,
     spread,
     wait_until,
 )
+from hil_bridge.ports.wallclock import WallClock
 
 
 def test_deadlines_come_from_k_not_from_the_previous_tick() -> None:

@@ -8,10 +8,10 @@ from hypothesis import strategies as st
 
 from firmware_py.stm32.hal import SerialPort
 from hil_bridge.errors import LinkConfigError
-from hil_bridge.links import EmulatedUartLink
-from hil_bridge.rt_clock import MeteredSerial, UartMeterParams, UartMeterState, charge
+from hil_bridge.ports.metered_serial import MeteredSerial, UartMeterParams, UartMeterState, charge
+from hil_bridge.ports.serial_device import PySerialPort
+from hil_bridge.ports.uart_emulated import EmulatedUartLink
 from hil_bridge.scheduler import VirtualClock
-from hil_bridge.transports import PySerialPort
 
 writes = st.lists(
     st.tuples(st.integers(0, 30_000), st.integers(0, 700)),  # (gap µs, bytes)

@@ -8,15 +8,16 @@ import re
 import pytest
 
 from firmware_py.stm32.hal import CanPort
-from hil_bridge import realtime, scenario
+from hil_bridge import config
 from hil_bridge.errors import ScenarioError
-from hil_bridge.realtime import HorizonCanPort, LinkPlan, check_realtime, plan_links
-from hil_bridge.transports import CAN_BACKENDS, SERIAL_BACKENDS
+from hil_bridge.ports import CAN_BACKENDS, SERIAL_BACKENDS
+from hil_bridge.ports.horizon import HorizonCanPort
+from hil_bridge.processes.plan import LinkPlan, plan_links
 from protocols.frames import CanFrame
 
 
-def _scn(*overrides: str) -> scenario.Scenario:
-    return scenario.load("spiral").with_overrides(["mode=realtime", *overrides])
+def _scn(*overrides: str) -> config.Config:
+    return config.load("spiral").with_overrides(["mode=realtime", *overrides])
 
 
 def test_default_is_a_pty_and_the_hub_with_a_firmware_process() -> None:
@@ -62,13 +63,12 @@ def test_an_empty_can_channel_is_refused() -> None:
 def test_lockstep_only_models_are_refused_with_the_key(override: str) -> None:
     key = override.split("=", maxsplit=1)[0]
     with pytest.raises(ScenarioError, match=re.escape(key)) as err:
-        check_realtime(_scn(override))
+        _scn(override)
     assert "lockstep" in str(err.value)
 
 
 def test_defaults_pass_the_realtime_check() -> None:
-    check_realtime(_scn())  # no exception
-    assert set(realtime.LOCKSTEP_ONLY) <= set(_scn().values)
+    assert _scn().mode == "realtime"  # no exception
 
 
 class _Fifo(CanPort):

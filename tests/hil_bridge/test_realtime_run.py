@@ -11,8 +11,9 @@ from typing import Any
 import can
 import pytest
 
-from hil_bridge import fil, outputs, realtime, recording, scenario
-from hil_bridge.realtime import RealtimeResult
+from hil_bridge import config, outputs, recording
+from hil_bridge.modes import lockstep, realtime
+from hil_bridge.modes.realtime import RealtimeResult
 
 DURATION_S = 3.0  # [s] of wall-clock run
 TICKS = 150
@@ -21,18 +22,18 @@ TICKS = 150
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
     out = tmp_path_factory.mktemp("rt")
-    scn = scenario.load("spiral").with_overrides(
+    scn = config.load("spiral").with_overrides(
         ["mode=realtime", f"duration_s={DURATION_S}", "output.figures=false"]
     )
     calls: list[tuple[int, int]] = []
     rt = realtime.run(scn, lambda k, n: calls.append((k, n)), out)
-    ls = fil.run(scn.with_overrides(["mode=lockstep"]))
-    yield {"rt": rt, "ls": ls.run.summary, "out": out, "calls": calls, "scn": scn}
+    ls = lockstep.run(scn.with_overrides(["mode=lockstep"]))
+    yield {"rt": rt, "ls": ls.run.summary.as_dict(), "out": out, "calls": calls, "scn": scn}
 
 
 def test_summary_is_a_realtime_run_with_the_common_sections(runs: dict[str, Any]) -> None:
     rt: RealtimeResult = runs["rt"]
-    s = rt.run.summary
+    s = rt.run.summary.as_dict()
     assert s["mode"] == "realtime"
     assert s["ticks"] == TICKS
     assert all(math.isfinite(v) for v in s["rms"].values())
@@ -42,7 +43,7 @@ def test_summary_is_a_realtime_run_with_the_common_sections(runs: dict[str, Any]
 
 
 def test_firmware_tracks_and_the_error_is_close_to_lockstep(runs: dict[str, Any]) -> None:
-    s = runs["rt"].run.summary
+    s = runs["rt"].run.summary.as_dict()
     assert s["firmware_state"]["tracking_ticks"] >= TICKS // 2
     ls = runs["ls"]
     for axis in ("x", "y", "z", "theta"):
@@ -51,7 +52,7 @@ def test_firmware_tracks_and_the_error_is_close_to_lockstep(runs: dict[str, Any]
 
 
 def test_jitter_and_compute_are_measured_in_both_processes(runs: dict[str, Any]) -> None:
-    rt_t = runs["rt"].run.summary["timing"]["realtime"]
+    rt_t = runs["rt"].run.summary.as_dict()["realtime"]["timing"]
     assert rt_t["firmware_process"] is True
     for side in ("world", "stm32"):
         d = rt_t[side]
@@ -61,17 +62,18 @@ def test_jitter_and_compute_are_measured_in_both_processes(runs: dict[str, Any])
         c = d["compute_us"]
         assert 0 < c["p50"] <= c["p99"] <= c["max"]
         assert d["compute_cpu_us"]["p50"] > 0
-    assert rt_t["links"]["uart"] == "pty" and rt_t["links"]["can"] == "socketcand"
+    assert rt_t["transports"]["uart"] == "pty" and rt_t["transports"]["can"] == "socketcand"
 
 
 def test_uart_bytes_are_charged_like_lockstep(runs: dict[str, Any]) -> None:
-    s = runs["rt"].run.summary
+    s = runs["rt"].run.summary.as_dict()
     u = s["timing"]["uart"]
+    rt_t = s["realtime"]["timing"]
     for direction in ("jetson_to_stm32", "stm32_to_jetson"):
         d = u[direction]
-        assert d["measured"]
+        assert rt_t["measured"][f"uart_{direction}"]
         assert d["budget_bytes_per_tick"] == 230
-        assert 0 < d["mean_bytes_per_tick"] <= d["max_bytes_per_tick"]
+        assert 0 < rt_t["uart_mean_bytes_per_tick"][direction] <= d["max_bytes_per_tick"]
         assert d["dropped_bytes"] == 0
     sent = s["links"]["uart_jetson_to_stm32"]["bytes_written"]
     sent_ls = runs["ls"]["links"]["uart_jetson_to_stm32"]["bytes_written"]
@@ -81,14 +83,14 @@ def test_uart_bytes_are_charged_like_lockstep(runs: dict[str, Any]) -> None:
 
 
 def test_can_load_and_the_pwm_deadline_check(runs: dict[str, Any]) -> None:
-    t = runs["rt"].run.summary["timing"]
-    assert t["can"]["measured"]
+    t = runs["rt"].run.summary.as_dict()["timing"]
+    assert runs["rt"].run.summary.as_dict()["realtime"]["timing"]["measured"]["can"]
     assert 0.0 < t["can"]["mean_load"] <= t["can"]["max_load"] < 1.0
     d = t["deadline"]
     assert d["ticks_checked"] >= TICKS - 5
     assert d["pwm_ticks_received"] >= TICKS - 5
     assert d["pwm_deadline_misses"] <= d["ticks_checked"]
-    links = runs["rt"].run.summary["links"]["can"]
+    links = runs["rt"].run.summary.as_dict()["links"]["can"]
     assert links["stm32_rx_frames_ok"] > 2 * TICKS * 0.9  # yaw and depth every tick
 
 
@@ -99,7 +101,8 @@ def test_recording_and_candump_are_readable(runs: dict[str, Any]) -> None:
     info = recording.summarize(out / "run.mcap")
     assert info["topics"]["/tick"]["count"] == TICKS
     assert info["topics"]["/timing/realtime"]["count"] == TICKS
-    assert info["topics"]["/can/frames"]["count"] > 5 * TICKS
+    # one message per tick with frames, as lockstep (a tick whose frames came late has none)
+    assert TICKS // 2 < info["topics"]["/can/frames"]["count"] <= TICKS
     ids = {m.arbitration_id for m in can.LogReader(str(out / "run.log"))}
     assert {0x110, 0x120, 0x200, 0x205} <= ids
 
@@ -111,6 +114,6 @@ def test_outputs_write_the_summary_and_print_the_timing(
     written = outputs.write_run(rt.run, tmp_path)
     assert (tmp_path / "summary.json") in written
     loaded = json.loads((tmp_path / "summary.json").read_text())
-    assert loaded["timing"]["realtime"]["stm32"]["ticks"] == TICKS
+    assert loaded["realtime"]["timing"]["stm32"]["ticks"] == TICKS
     text = outputs.format_timing(rt.run.summary)
     assert "PWM deadline misses" in text

@@ -14,14 +14,15 @@ from pathlib import Path
 
 import pytest
 
-from hil_bridge import realtime, scenario
+from hil_bridge import config
+from hil_bridge.modes import realtime
 from hil_bridge.errors import RealtimeChildError
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 
 
-def _scn(duration_s: float) -> scenario.Scenario:
-    return scenario.load("spiral").with_overrides(
+def _scn(duration_s: float) -> config.Config:
+    return config.load("spiral").with_overrides(
         ["mode=realtime", f"duration_s={duration_s}", "output.figures=false"]
     )
 

@@ -11,7 +11,8 @@ import pytest
 from mcap.reader import make_reader
 
 from hil_bridge.errors import RecordingError
-from hil_bridge.links import EmulatedCanBus, EmulatedUartLink
+from hil_bridge.ports.can_emulated import EmulatedCanBus
+from hil_bridge.ports.uart_emulated import EmulatedUartLink
 from hil_bridge.recording import (
     CAN_FRAME_SCHEMA,
     UART_CHUNK_SCHEMA,

@@ -9,19 +9,19 @@ from typing import Any
 
 import pytest
 
-from hil_bridge import cli, closed_loop, fil, scenario
-from hil_bridge.cmd_inspect import RecordingScan, scenario_from_metadata
-from hil_bridge.cmd_replay import replay
-from hil_bridge.hal_tap import IO_SCHEMA
-from hil_bridge.recording import Recorder, read_messages
+from hil_bridge import assembly, cli, config
+from hil_bridge.commands.inspect_scan import RecordingScan, scenario_from_metadata
+from hil_bridge.commands.replay import replay
+from hil_bridge.modes import lockstep
+from hil_bridge.recording import Recorder, channels, read_messages
 
-SCHEMAS = {"/tick": fil.TICK_SCHEMA, "/timing": fil.TIMING_SCHEMA, "/stm32/io": IO_SCHEMA}
+SCHEMAS = {topic: channels.schema_of(topic) for topic in ("/tick", "/timing", "/stm32/io")}
 
 
 def record(out: Path, *overrides: str) -> Path:
-    scn = scenario.load("spiral").with_overrides(("duration_s=3", *overrides))
+    scn = config.load("spiral").with_overrides(("duration_s=3", *overrides))
     out.mkdir(parents=True, exist_ok=True)
-    fil.run(scn, None, out)
+    lockstep.run(scn, None, out)
     return out / "run.mcap"
 
 
@@ -56,13 +56,13 @@ def test_unrelated_override_still_identical(recording: Path) -> None:
 def test_changed_gain_diverges_at_first_tracking_tick(
     recording: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    original = closed_loop.make_controller_params
+    original = assembly.make_controller_params
 
     def stiffer_yaw(scn: Any) -> Any:
         p = original(scn)
         return dataclasses.replace(p, gains=dataclasses.replace(p.gains, k7=1.2 * p.gains.k7))
 
-    monkeypatch.setattr(closed_loop, "make_controller_params", stiffer_yaw)
+    monkeypatch.setattr(assembly, "make_controller_params", stiffer_yaw)
     res = replay(recording)
     k = first_tracking_tick(recording)
     assert not res.identical and res.first is not None
@@ -88,7 +88,7 @@ def test_other_controller_diverges(recording: Path, capsys: pytest.CaptureFixtur
 
 def test_firmware_swap_diverges(recording: Path) -> None:
     """Float golden model vs fixed-point law: the same inputs, other output bits."""
-    current = scenario_from_metadata(RecordingScan(recording).metadata())["firmware"]
+    current = scenario_from_metadata(RecordingScan(recording).metadata()).firmware
     other = "fixed" if current == "float" else "float"
     res = replay(recording, [f"firmware={other}"])
     assert res.first is not None and res.first.index >= first_tracking_tick(recording)
@@ -123,7 +123,7 @@ def test_recording_without_io_is_refused(
 ) -> None:
     path = tmp_path / "no_io.mcap"
     with Recorder(path, metadata={"scenario": {"json": "{}", "source": "test"}}) as rec:
-        rec.channel("/tick", fil.TICK_SCHEMA)
+        rec.channel("/tick", channels.schema_of("/tick"))
     assert cli.main(["replay", str(path)]) == 2
     assert "no /stm32/io ticks" in capsys.readouterr().err
 
@@ -133,7 +133,7 @@ def test_recording_without_scenario_is_refused(
 ) -> None:
     path = tmp_path / "no_scenario.mcap"
     with Recorder(path) as rec:
-        rec.channel("/stm32/io", IO_SCHEMA)
+        rec.channel("/stm32/io", channels.schema_of("/stm32/io"))
     assert cli.main(["replay", str(path)]) == 2
     assert "no 'scenario' metadata" in capsys.readouterr().err
 

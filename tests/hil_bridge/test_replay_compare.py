@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
-from hil_bridge.cmd_replay import TickOutputs, mavlink_frames, tick_differences
-from hil_bridge.hal_tap import ReplayHal, TickIo
+from hil_bridge.commands.replay import TickOutputs, mavlink_frames, tick_differences
+from hil_bridge.ports.taps import ReplayHal, TickIo
 from protocols.mavlink_codec import DEFAULT_SIGNING_KEY, SigningConfig, stm32_encoder
 from protocols.mavlink_messages import CommandAck, Heartbeat
 from protocols.mavlink_world import YawEstimate, attitude_from_yaw

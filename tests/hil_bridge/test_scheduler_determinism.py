@@ -4,7 +4,9 @@ from __future__ import annotations
 
 from typing import Any
 
-from hil_bridge.links import CanFault, EmulatedCanBus, FaultKind, UartPair
+from hil_bridge.ports.can_emulated import EmulatedCanBus
+from hil_bridge.ports.can_faults import CanFault, FaultKind
+from hil_bridge.ports.uart_emulated import UartPair
 from hil_bridge.scheduler import Scheduler
 
 

@@ -13,7 +13,8 @@ import pytest
 
 from firmware_py.stm32.hal import SerialPort
 from hil_bridge.errors import LinkConfigError, PeerClosedError
-from hil_bridge.transports import PtySerialPair, PySerialPort
+from hil_bridge.ports.pty import PtySerialPair
+from hil_bridge.ports.serial_device import PySerialPort
 
 ALL_BYTES = bytes(range(256))
 
@@ -88,7 +89,7 @@ def test_peer_close_is_reported() -> None:
 
 CHILD = """
 import sys, time
-from hil_bridge.transports import open_serial
+from hil_bridge.ports import open_serial
 port = open_serial("pty", path=sys.argv[1])
 print("open", flush=True)
 buf = b""

@@ -2,19 +2,18 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import pytest
 
 from hil_bridge.errors import BackendError
-from hil_bridge.links import EmulatedCanBus, EmulatedCanNode, UartPair
+from hil_bridge.ports import CAN_BACKENDS, SERIAL_BACKENDS, open_can, open_serial
+from hil_bridge.ports.can_emulated import EmulatedCanBus, EmulatedCanNode
+from hil_bridge.ports.pty import PtySerialPair
+from hil_bridge.ports.serial_device import PySerialPort
+from hil_bridge.ports.uart_emulated import UartPair
 from hil_bridge.scheduler import VirtualClock
-from hil_bridge.transports import (
-    CAN_BACKENDS,
-    SERIAL_BACKENDS,
-    PtySerialPair,
-    PySerialPort,
-    open_can,
-    open_serial,
-)
 
 
 def test_registered_names() -> None:
@@ -69,3 +68,15 @@ def test_pty_and_device_backends() -> None:
     dev.write(b"abc")
     assert dev.read() == b"abc"
     dev.close()
+
+
+def test_the_registry_imports_no_real_backend_until_one_is_opened() -> None:
+    # A fresh interpreter: this one has imported pyserial and python-can already.
+    code = (
+        "import sys, hil_bridge.ports as p\n"
+        "eager = {'serial', 'can', 'socket', 'pty', 'termios'} & set(sys.modules)\n"
+        "assert not eager, eager\n"
+        "p.open_serial('device', url='loop://').close()\n"
+        "assert 'serial' in sys.modules and 'can' not in sys.modules\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=60)

@@ -14,7 +14,9 @@ import can
 import pytest
 
 from hil_bridge.errors import FrameError, LinkError
-from hil_bridge.transports import PythonCanPort, SocketcandHub, open_can
+from hil_bridge.ports import open_can
+from hil_bridge.ports.python_can import PythonCanPort
+from hil_bridge.ports.socketcand_hub import SocketcandHub
 from protocols.frames import CanFrame
 from protocols.timing import can_frame_bits, can_frame_time_ns
 
@@ -150,7 +152,7 @@ def test_unknown_channel_is_refused(hub: SocketcandHub) -> None:
 
 CHILD = """
 import sys, time
-from hil_bridge.transports import open_can
+from hil_bridge.ports import open_can
 port = open_can("socketcand", port=int(sys.argv[1]))
 print("ready", flush=True)
 got = []

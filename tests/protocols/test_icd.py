@@ -1,13 +1,10 @@
-"""docs/icd.md is what the code renders; the CLI front end writes and checks it."""
+"""docs/icd.md is what the code renders (the CLI front end: tests/hil_bridge/test_cli_icd.py)."""
 
 from __future__ import annotations
 
-import argparse
 import subprocess
 import sys
 from pathlib import Path
-
-import pytest
 
 from protocols import budget as bd
 from protocols import icd
@@ -15,12 +12,6 @@ from protocols.can_codec import load_database
 from protocols.mavlink_codec import LINK_MESSAGES
 
 ROOT = Path(__file__).resolve().parents[2]
-
-
-def _args(*argv: str) -> argparse.Namespace:
-    p = argparse.ArgumentParser()
-    icd.add_arguments(p)
-    return p.parse_args(list(argv))
 
 
 def test_committed_icd_matches_the_code() -> None:
@@ -41,29 +32,6 @@ def test_icd_lists_every_message_with_its_real_size() -> None:
         assert f"| {baud} |" in text
     for br in icd.CAN_BITRATES:
         assert f"| {br // 1000} k |" in text
-
-
-def test_run_out_then_check(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    out = tmp_path / "icd.md"
-    assert icd.run(_args("--out", str(out))) == 0
-    assert icd.run(_args("--check", str(out))) == 0
-    out.write_text(
-        out.read_text(encoding="utf-8").replace("CAN bus", "CAN bux", 1), encoding="utf-8"
-    )
-    assert icd.run(_args("--check", str(out))) == 1
-    err = capsys.readouterr().err
-    assert "differs" in err and "-" in err and "CAN bux" in err
-    assert icd.run(_args("--check", str(tmp_path / "missing.md"))) == 1
-
-
-def test_run_prints_without_options(capsys: pytest.CaptureFixture[str]) -> None:
-    assert icd.run(_args()) == 0
-    assert capsys.readouterr().out == icd.render_icd()
-
-
-def test_out_and_check_are_exclusive() -> None:
-    with pytest.raises(SystemExit):
-        _args("--out", "a", "--check", "b")
 
 
 def test_protocols_imports_no_other_package() -> None:

@@ -1,0 +1,428 @@
+"""Lockstep mode: firmware-in-the-loop over emulated UART and CAN in virtual time.
+
+Planner → UART/MAVLink → STM32 → CAN → plant. One integer-µs scheduler owns time. Every
+20 ms tick, in this order:
+
+1. t_k, priority 0 — the plant's nodes: the actuator node applies the PWM (or τ) frames
+   that have arrived, the plant is integrated to t_k, the IMU and depth nodes sample it and
+   send their CAN frames, the global locating system hands its fix to the Jetson;
+2. t_k, priority 1 — the Jetson: reference for t_k + 20 ms, position fix, heartbeat,
+   commands, over the UART;
+3. t_k + ``link.stm32_phase_us``, priority 2 — the STM32 firmware tick (:mod:`firmware_py.
+   stm32.app`), which writes its PWM frames to the CAN bus and its telemetry to the UART.
+
+The ports are the emulated links of :mod:`hil_bridge.ports` (bytes and frames delivered
+when serialization and latency allow) and the HAL taps that record the firmware's I/O; the
+rig is built by :mod:`hil_bridge.assembly`. With ``link.ideal`` and a zero phase,
+everything arrives at once and the run reproduces the in-process loop. The same scenario
+and seed give a bit-identical recording.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from firmware_py.jetson.node import JetsonNode
+from firmware_py.jetson.planner import Planner
+from firmware_py.reference.backstepping import BodyErrors, Pose, body_errors
+from firmware_py.reference.params import NominalModel
+from firmware_py.signals import CONTROL_PERIOD_US, Reference
+from firmware_py.stm32.app import FirmwareApp, State, TickReport
+from firmware_py.stm32.hal import Hal
+from hil_bridge import assembly
+from hil_bridge.config import Config
+from hil_bridge.errors import RunAborted
+from hil_bridge.fil import _record_end, _record_tick, record_start, rx_hook_install
+from hil_bridge.plant_node import PlantNode
+from hil_bridge.ports.can_emulated import EmulatedCanBus
+from hil_bridge.ports.can_faults import CanFault, FaultKind
+from hil_bridge.ports.gcs import GcsEndpoint
+from hil_bridge.ports.taps import CapturePwm, TapCan, TapSerial, TickIo
+from hil_bridge.ports.uart_emulated import UartPair
+from hil_bridge.recording import CandumpWriter, ChannelWriter, Recorder, TlogWriter
+from hil_bridge.scheduler import Scheduler
+from hil_bridge.summary import (
+    CanBudget,
+    CanLink,
+    Deadline,
+    FirmwareState,
+    Links,
+    RunResult,
+    Timing,
+    UartBudget,
+    UartLink,
+    Violations,
+    freshness,
+    nonzero_errors,
+    static_budget,
+    summarize,
+    with_schedule,
+)
+from hil_bridge.timeseries import TimeSeries
+from protocols.timing import can_budget_bits, uart_budget_bytes
+from sim_plant.dynamics import accelerations
+
+ProgressFn = Callable[[int, int], None]
+SENSOR_NODES = ("act", "imu", "depth")
+FAULTED_IDS = frozenset({0x110, 0x120, 0x200, 0x201, 0x202, 0x203, 0x204, 0x205})  # sensor+PWM
+
+
+@dataclass(frozen=True, slots=True)
+class TickSample:
+    """One tick's plant truth (at the sensor instant), reference and firmware report."""
+
+    k: int
+    t_us: int  # [µs] sensor instant t_k
+    state: Any  # PlantState
+    tau_act: tuple[float, float, float]  # τ acting on the plant at t_k
+    report: TickReport
+    ref: Reference  # the planner's reference for t_k
+    errors: BodyErrors  # Eq. 15 body-frame errors of the truth against ``ref``
+
+
+@dataclass
+class LockstepOutputs:
+    """Files of one lockstep run."""
+
+    mcap: Path | None = None
+    tlog: Path | None = None
+    candump: Path | None = None
+
+
+@dataclass
+class LockstepRig:
+    """Everything a lockstep run is made of: the ports and time, and the assembled rig."""
+
+    scn: Config
+    sched: Scheduler
+    uart: UartPair
+    bus: EmulatedCanBus
+    jetson: JetsonNode
+    app: FirmwareApp
+    plant_node: PlantNode
+    io: TickIo
+    pwm: CapturePwm
+    planner: Planner
+    nominal: NominalModel  # the controller's nominal model (for the true lumped disturbance)
+    reports: list[TickReport] = field(default_factory=list)
+    compute_us: list[float] = field(default_factory=list)
+    gcs: GcsEndpoint | None = None
+    decoded_mavlink: list[dict[str, Any]] = field(default_factory=list)  # this tick's
+    decoded_can: list[dict[str, Any]] = field(default_factory=list)
+
+
+def build(cfg: Config) -> LockstepRig:
+    """Pick the emulated ports in virtual time and assemble the rig on them."""
+    sched = Scheduler()
+    clock = sched.clock
+    seed, ideal = cfg.seed, cfg.link.ideal
+    u, c = cfg.link.uart, cfg.link.can
+    uart = UartPair(
+        u.baud,
+        latency_us=u.latency_us,
+        tx_buffer_bytes=u.tx_buffer_bytes,
+        jitter_us=u.jitter_us,
+        seed=seed * 8 + 6,
+        ideal=ideal,
+        clock=clock,
+    )
+    bus = EmulatedCanBus(
+        c.bitrate, latency_us=c.latency_us, ideal=ideal, clock=clock, seed=seed * 8 + 7
+    )
+    # a software transmit queue in front of the 3 bxCAN mailboxes: one tick's frames fit
+    stm32_can = bus.attach("stm32", rx_fifo_frames=c.rx_fifo_frames, tx_mailboxes=16)
+    act, imu, depth = (
+        bus.attach(name, rx_fifo_frames=c.rx_fifo_frames, tx_mailboxes=16) for name in SENSOR_NODES
+    )
+    for n, (fid, dlc, period, *start) in enumerate(c.extra_traffic):
+        bus.add_traffic(f"extra{n}", fid, dlc, period, phase_us=start[0] if start else 0)
+    _inject_faults(cfg, bus)
+    gcs = assembly.make_gcs(cfg)
+    world = assembly.build_world(cfg, assembly.WorldPorts(clock, uart.a, act, imu, depth, gcs))
+    io = TickIo()
+    pwm = CapturePwm(io)
+    app = assembly.build_firmware(
+        cfg, Hal(clock, TapSerial(uart.b, io), TapCan(stm32_can, io), pwm)
+    )
+    return LockstepRig(
+        cfg, sched, uart, bus, world.jetson, app, world.plant_node, io, pwm, world.planner,
+        world.nominal, gcs=gcs,
+    )  # fmt: skip
+
+
+def _inject_faults(cfg: Config, bus: EmulatedCanBus) -> None:
+    drop = cfg.faults.can_drop_probability
+    if drop > 0.0:
+        bus.inject(CanFault(FaultKind.DROP, probability=drop, arbitration_ids=FAULTED_IDS))
+    corrupt = cfg.faults.can_corrupt_probability
+    if corrupt > 0.0:
+        bus.inject(
+            CanFault(
+                FaultKind.CORRUPT,
+                probability=corrupt,
+                arbitration_ids=FAULTED_IDS,
+                byte_index=3,
+                xor_mask=0x10,
+            )
+        )
+
+
+@dataclass
+class LockstepResult:
+    """A lockstep run: the common run result, the rig it ran on, its files."""
+
+    run: RunResult
+    rig: LockstepRig
+    outputs: LockstepOutputs
+    fatal_violations: list[str]
+
+
+def run(
+    cfg: Config, progress: ProgressFn | None = None, out_dir: Path | None = None
+) -> LockstepResult:
+    """Run one lockstep FIL scenario; write the recording into ``out_dir`` if given."""
+    scn = cfg
+    fil = build(cfg)
+    n_ticks = fil.planner.tick_count
+    ts = TimeSeries(n_ticks)
+    outputs = LockstepOutputs()
+    rec: Recorder | None = None
+    writer: ChannelWriter | None = None  # the recording's channels, on ``rec``
+    tlog: TlogWriter | None = None
+    candump: CandumpWriter | None = None
+    if out_dir is not None and scn.output.mcap:
+        mcap_path = out_dir / "run.mcap"
+        tlog_path = out_dir / "run.tlog"
+        log_path = out_dir / "run.log"
+        outputs = LockstepOutputs(mcap_path, tlog_path, log_path)
+        rec = Recorder(
+            mcap_path,
+            metadata={
+                "scenario": {
+                    "json": json.dumps(scn.to_dict(), sort_keys=True),
+                    "source": scn.source,
+                }
+            },
+        )
+        tlog = TlogWriter(tlog_path)
+        candump = CandumpWriter(log_path, scn.link.can.channel)
+        # the channel table of every mode, and the scene
+        writer = record_start(rec, fil.planner, fil.app.config)
+    stop_after = scn.faults.stop_after_s
+    outage = scn.faults.uart_outage
+    truth: dict[int, Any] = {}
+    wall0 = time.perf_counter()
+    stm32_phase = 0 if scn.link.ideal else scn.link.stm32_phase_us
+    rx_hook_install(fil, tlog)
+
+    def plant_task(now: int) -> None:
+        s = fil.plant_node.sample(now)
+        # The Jetson sent the reference for this instant one tick ago: the planner is pure,
+        # so that sample is the one the planner gives for now (computed again after an
+        # outage, when the Jetson sent none).
+        sent = fil.jetson.reference_sent
+        ref = sent if sent is not None and sent.t_us == now else fil.planner.reference(now)
+        truth[now] = (s, fil.plant_node.tau_acting(), ref)
+
+    def jetson_task(now: int) -> None:
+        if outage and outage[0] * 1e6 <= now < outage[1] * 1e6:
+            return  # the cable is cut: nothing sent, nothing read
+        fil.jetson.tick()
+
+    def stm32_task(now: int) -> None:
+        k = (now - stm32_phase) // CONTROL_PERIOD_US
+        if k >= n_ticks:
+            return  # the tail of the run only lets the last tick's frames finish
+        if stop_after is not None and now >= stop_after * 1e6:
+            raise RunAborted(f"run stopped at t = {now / 1e6:g} s (faults.stop_after_s)")
+        io = fil.io
+        io.t_us, io.uart_in, io.uart_out = now, bytearray(), bytearray()
+        io.can_in, io.can_out, io.pwm = [], [], []
+        t0 = time.perf_counter()
+        report = fil.app.tick()
+        fil.compute_us.append(1e6 * (time.perf_counter() - t0))
+        if report.state is not State.BOOT and not fil.plant_node._started:
+            fil.plant_node.mark_started()
+        fil.reports.append(report)
+        t_k = now - stm32_phase
+        s, tau_act, ref = truth.pop(t_k)
+        errors = body_errors(Pose(ref.x, ref.y, ref.z, ref.theta), Pose(s.x, s.y, s.z, s.theta))
+        sample = TickSample(k, t_k, s, tau_act, report, ref, errors)
+        _fill_row(fil, ts, sample)
+        if writer is not None:
+            _record_tick(fil, writer, candump, sample)
+        if progress is not None and (k % max(1, n_ticks // 50) == 0 or k == n_ticks - 1):
+            progress(k + 1, n_ticks)
+
+    fil.sched.every(CONTROL_PERIOD_US, plant_task, phase_us=0, priority=0, name="plant")
+    fil.sched.every(CONTROL_PERIOD_US, jetson_task, phase_us=0, priority=1, name="jetson")
+    fil.sched.every(CONTROL_PERIOD_US, stm32_task, phase_us=stm32_phase, priority=2, name="stm32")
+    with contextlib.ExitStack() as stack:
+        # the recorder finishes its file on SIGTERM/SIGINT and on any exception (a crash
+        # leaves a readable recording up to the last tick written)
+        for closer in (tlog, candump):
+            if closer is not None:
+                stack.callback(closer.close)
+        if fil.gcs is not None:
+            stack.callback(fil.gcs.close)
+        if rec is not None:
+            stack.enter_context(rec)
+        end = (n_ticks - 1) * CONTROL_PERIOD_US + stm32_phase + 1
+        fil.sched.run_until(end)
+        if writer is not None and fil.reports:
+            # let the last tick's frames finish on the bus before they are drained
+            fil.sched.run_until(end + CONTROL_PERIOD_US - stm32_phase - 1)
+            _record_end(fil, writer, candump, len(fil.reports) - 1)
+    wall = time.perf_counter() - wall0
+    summary = summarize(scn, ts, "lockstep")
+    summary.timing = timing_section(fil)
+    summary.links = link_section(fil)
+    summary.firmware_state = FirmwareState(
+        final=fil.app.state.name,
+        failsafe_entries=fil.app.counters.failsafe_entries,
+        arm_refused=fil.app.counters.arm_refused,
+        tracking_ticks=sum(1 for r in fil.reports if r.state is State.TRACKING),
+    )
+    fatal = summary.timing.violations.fatal_lines(scn.timing.fatal)
+    return LockstepResult(RunResult(scn, ts, summary, wall), fil, outputs, fatal)
+
+
+def _fill_row(fil: LockstepRig, ts: TimeSeries, sample: TickSample) -> None:
+    k, t_us, s, tau_act, report, ref, e = (
+        sample.k,
+        sample.t_us,
+        sample.state,
+        sample.tau_act,
+        sample.report,
+        sample.ref,
+        sample.errors,
+    )
+    row = ts.data[k]
+    c = ts.index
+    row[c["t_s"]] = t_us * 1e-6
+    row[c["x"] : c["x"] + 7] = (s.x, s.y, s.z, s.theta, s.u, s.r, s.w)
+    row[c["x_r"] : c["x_r"] + 7] = (ref.x, ref.y, ref.z, ref.theta, ref.u, ref.r, ref.w)
+    row[c["x_e"] : c["x_e"] + 4] = (e.x_e, e.y_e, e.z_e, e.theta_e)
+    res = report.result
+    if res is not None:
+        o = res.control
+        row[c["u_d"]: c["u_d"] + 17] = (
+            o.u_d, o.r_d, o.w_d, o.u_d_dot, o.r_d_dot, o.w_d_dot, o.td_u_v1, o.td_r_v1,
+            o.z1u, o.z2u, o.z3u, o.z1r, o.z2r, o.z3r, o.z1w, o.z2w, o.z3w,
+        )  # fmt: skip
+        row[c["tau_u"]: c["tau_u"] + 6] = (
+            o.tau_u, o.tau_w, o.tau_r, o.tau_u_cmd, o.tau_w_cmd, o.tau_r_cmd,
+        )  # fmt: skip
+    else:
+        row[c["tau_u"] : c["tau_u"] + 6] = 0.0
+    row[c["tau_u_act"] : c["tau_u_act"] + 3] = tau_act
+    plant = fil.plant_node.plant
+    nominal = fil.nominal
+    omega = plant.disturbance.omega(t_us)
+    water = plant.disturbance.water_velocity(t_us)
+    du, dr, dw = accelerations(plant.params, s, tau_act, omega, water)
+    row[c["f_u"] : c["f_u"] + 3] = (
+        du - nominal.a3 * tau_act[0],
+        dr - nominal.b3 * tau_act[2],
+        dw - nominal.c3 * tau_act[1],
+    )
+    ts.rows = k + 1
+
+
+def timing_section(rig: LockstepRig) -> Timing:
+    """The ``timing`` section of summary.json: freshness, budgets, deadline, violations."""
+    cfg = rig.scn
+    limits = rig.app.config
+    ages: dict[str, list[int]] = {n: [] for n in ("reference", "fix", "yaw", "depth")}
+    for r in rig.reports:
+        if r.state is State.TRACKING:
+            for name, a in zip(ages, r.ages_us, strict=True):
+                if a is not None:
+                    ages[name].append(a)
+    fresh = freshness(
+        ages, rig.app.counters.stale, tuple(limits.stale_us), tuple(limits.failsafe_us)
+    )
+    uart_budget = uart_budget_bytes(cfg.link.uart.baud)
+    uart: dict[str, UartBudget] = {}
+    for direction, link in (
+        ("jetson_to_stm32", rig.uart.a_to_b),
+        ("stm32_to_jetson", rig.uart.b_to_a),
+    ):
+        per_tick = link.tick_bytes()
+        uart[direction] = UartBudget(
+            budget_bytes_per_tick=uart_budget,
+            max_bytes_per_tick=max(per_tick.values()) if per_tick else 0,
+            over_budget_ticks=len(link.over_budget_ticks()),
+            dropped_bytes=link.stats().bytes_dropped,
+        )
+    static = static_budget(cfg)
+    with_schedule(uart, static)
+    can_bits = rig.bus.tick_bits()
+    can_budget = can_budget_bits(cfg.link.can.bitrate)
+    can_over = sum(1 for b in can_bits.values() if b > can_budget)
+    can = CanBudget(
+        budget_bits_per_tick=can_budget,
+        max_bits_per_tick=max(can_bits.values()) if can_bits else 0,
+        max_load=(max(can_bits.values()) / can_budget) if can_bits else 0.0,
+        mean_load=rig.bus.utilization(),
+        over_budget_ticks=can_over,
+        schedule_worst_tick_bits=static.can.worst_tick_bits,
+        schedule_fits=static.can.fits,
+        does_not_fit=list(static.can.not_fitting),
+    )
+    ps = rig.plant_node.stats
+    stale_total = sum(int(v.stale_ticks or 0) for v in fresh.values())
+    # one violation per (link direction, tick) over its budget
+    violations = Violations(
+        freshness=stale_total + rig.app.counters.failsafe_entries,
+        budget=sum(d.over_budget_ticks for d in uart.values()) + can_over,
+        deadline=ps.deadline_misses,
+    )
+    return Timing(
+        freshness=fresh,
+        uart=uart,
+        can=can,
+        deadline=Deadline(
+            pwm_deadline_misses=ps.deadline_misses,
+            pwm_ticks_received=ps.pwm_ticks,
+            ticks_checked=len(ps.last_pwm_arrival_us),
+        ),
+        violations=violations,
+        fatal=list(cfg.timing.fatal),
+    )
+
+
+def link_section(rig: LockstepRig) -> Links:
+    """Link statistics: bytes and frames per direction, utilization, errors by kind."""
+    uart: dict[str, UartLink] = {}
+    for direction, link, rx in (
+        ("jetson_to_stm32", rig.uart.a_to_b, rig.app.rx),
+        ("stm32_to_jetson", rig.uart.b_to_a, rig.jetson.rx),
+    ):
+        st = link.stats()
+        uart[direction] = UartLink(
+            bytes_written=st.bytes_written,
+            bytes_delivered=st.bytes_delivered,
+            bytes_dropped=st.bytes_dropped,
+            utilization=link.utilization(),
+            frames_ok=rx.counters.frames_ok,
+            errors=nonzero_errors(rx.counters.as_dict()),
+        )
+    stm32_rx = rig.app.can_rx.totals()
+    return Links(
+        uart_jetson_to_stm32=uart["jetson_to_stm32"],
+        uart_stm32_to_jetson=uart["stm32_to_jetson"],
+        can=CanLink(
+            utilization=rig.bus.utilization(),
+            nodes={name: asdict(st) for name, st in rig.bus.node_stats().items()},
+            stm32_rx_errors=nonzero_errors(stm32_rx.as_dict()),
+            stm32_rx_frames_ok=stm32_rx.frames_ok,
+            plant_rx_errors=nonzero_errors(rig.plant_node.rx.totals().as_dict()),
+        ),
+    )

@@ -1,0 +1,292 @@
+"""The two processes of a real-time run: the firmware side and the world side.
+
+Each builds its rig with :mod:`hil_bridge.assembly` on real transports (a pty or a serial
+device, a socketcand client or SocketCAN) and runs its ticks on the wall-clock pacer.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import time
+from collections.abc import Callable
+from dataclasses import asdict
+from multiprocessing.connection import Connection
+from typing import Any
+
+import numpy as np
+
+from firmware_py.reference.backstepping import Pose, body_errors
+from firmware_py.signals import CONTROL_PERIOD_US
+from firmware_py.stm32.app import TickReport
+from firmware_py.stm32.hal import Hal, SerialPort
+from hil_bridge import assembly
+from hil_bridge.config import Config
+from hil_bridge.errors import RealtimeError
+from hil_bridge.pacer import PacerParams, TickPacer
+from hil_bridge.ports import open_can, open_serial
+from hil_bridge.ports.horizon import HorizonCanPort
+from hil_bridge.ports.metered_serial import MeteredSerial
+from hil_bridge.ports.pty import PtySerialPair
+from hil_bridge.ports.taps import CapturePwm, TapCan, TapSerial, TickIo
+from hil_bridge.ports.wallclock import LatchedClock, WallClock
+from hil_bridge.processes.plan import LinkPlan, meter_params
+from hil_bridge.processes.reports import (
+    AGE_COLUMNS,
+    CONTROL_COLUMNS,
+    FW_COLUMNS,
+    FirmwareReport,
+    FloatArray,
+    WorldReport,
+    port_counts,
+    serial_report,
+)
+from hil_bridge.timeseries import TimeSeries
+from sim_plant.dynamics import accelerations
+
+PROGRESS_STEPS = 100  # progress reports per run: one per percent (a display's 25 % lands)
+
+
+def stop_requested(conn: Connection) -> bool:
+    while conn.poll():
+        if conn.recv()[0] == "stop":
+            return True
+    return False
+
+
+class FirmwareSide:
+    """The STM32: FirmwareApp over the pty slave and a socketcand client of the hub."""
+
+    def __init__(self, scn: Config, plan: LinkPlan, *, slave_path: str, hub_port: int) -> None:
+        self.scn = scn
+        self.clock = WallClock()
+        self._closers: list[Callable[[], None]] = []
+        raw = open_serial("pty", path=slave_path)
+        self._closers.append(getattr(raw, "close", lambda: None))
+        self.uart = MeteredSerial(raw, self.clock, meter_params(scn))
+        self.can = open_can("socketcand", port=hub_port, channel=plan.can_channel)
+        self._closers.append(getattr(self.can, "close", lambda: None))
+        self.uart_description = f"pty slave {slave_path}"
+        # the HAL the firmware sees: one clock reading per tick, and taps that keep what
+        # crosses it (the recording's /stm32/io, which replay feeds back)
+        self.tick_clock = LatchedClock(self.clock)
+        self.io = TickIo()
+        hal = Hal(
+            self.tick_clock, TapSerial(self.uart, self.io), TapCan(self.can, self.io),
+            CapturePwm(self.io),
+        )  # fmt: skip
+        # the same firmware configuration as every other mode
+        self.app = assembly.build_firmware(scn, hal)
+        self.io_ticks: list[dict[str, object]] = []
+        self.mavlink_frames: list[tuple[int, bytes]] = []  # (receive time [µs], frame)
+        self.app.rx.add_listener(
+            lambda r: self.mavlink_frames.append((self.tick_clock.micros(), bytes(r.frame)))
+        )
+
+    def ready_info(self) -> dict[str, Any]:
+        return {}
+
+    def run(
+        self, conn: Connection, *, t0_ns: int, n_ticks: int, spin_us: int
+    ) -> FirmwareReport | None:
+        self.clock.start(t0_ns)
+        phase_ns = self.scn.link.stm32_phase_us * 1000
+        pacer = TickPacer(PacerParams(t0_ns, phase_ns, spin_ns=spin_us * 1000), n_ticks)
+        rows = np.full((n_ticks, len(FW_COLUMNS)), np.nan)
+        compute = np.zeros(n_ticks)
+        cpu = np.zeros(n_ticks)
+        for k in range(n_ticks):
+            pacer.wait(k)
+            if stop_requested(conn):
+                return None
+            a, a_cpu = time.perf_counter_ns(), time.thread_time_ns()
+            io = self.io
+            io.t_us = self.tick_clock.latch()
+            io.uart_in, io.uart_out, io.can_in, io.can_out, io.pwm = (
+                bytearray(), bytearray(), [], [], []
+            )
+            report = self.app.tick()
+            cpu[k] = (time.thread_time_ns() - a_cpu) * 1e-3
+            compute[k] = (time.perf_counter_ns() - a) * 1e-3
+            _firmware_row(rows[k], report)
+            self.io_ticks.append(io.to_json())
+        app = self.app
+        return FirmwareReport(
+            rows=rows,
+            lateness_us=pacer.lateness_us,
+            compute_us=compute,
+            cpu_us=cpu,
+            counters=asdict(app.counters),
+            mavlink_rx=app.rx.counters.as_dict(),
+            can_rx=app.can_rx.totals().as_dict(),
+            final_state=app.state.name,
+            stale_limits_us=tuple(app.config.stale_us),
+            failsafe_limits_us=tuple(app.config.failsafe_us),
+            uart=serial_report(self.uart_description, self.uart),
+            can_port=port_counts(self.can),
+            io_ticks=self.io_ticks,
+            mavlink_frames=self.mavlink_frames,
+        )
+
+    def close(self) -> None:
+        for closer in reversed(self._closers):
+            with contextlib.suppress(Exception):
+                closer()
+
+
+def _firmware_row(row: FloatArray, report: TickReport) -> None:
+    row[0] = int(report.state)
+    for i, age in enumerate(report.ages_us):
+        row[1 + i] = np.nan if age is None else age
+    res = report.result
+    base = 1 + len(AGE_COLUMNS)
+    if res is None:
+        return
+    o = res.control
+    for i, name in enumerate(CONTROL_COLUMNS):
+        row[base + i] = getattr(o, name)
+
+
+class WorldSide:
+    """Plant, sensor and actuator nodes, the Jetson, the planner, the ground-station link."""
+
+    def __init__(self, scn: Config, plan: LinkPlan, *, hub_port: int | None) -> None:
+        self.scn = scn
+        self.clock = WallClock()
+        self._closers: list[Callable[[], None]] = []
+        self.pair: PtySerialPair | None = None
+        raw: SerialPort
+        if plan.uart == "pty":
+            self.pair = PtySerialPair(open_slave=False)
+            self._closers.append(self.pair.close)
+            raw = open_serial("pty", pair=self.pair, end="master")
+            self.uart_description = f"pty master (slave {self.pair.slave_path})"
+        else:
+            raw = open_serial("device", url=plan.uart_url, baudrate=scn.link.uart.baud)
+            self._closers.append(getattr(raw, "close", lambda: None))
+            self.uart_description = f"device {plan.uart_url}"
+        self.slave_path = self.pair.slave_path if self.pair is not None else None
+        self.uart = MeteredSerial(raw, self.clock, meter_params(scn))
+        if plan.can == "socketcand":
+            if hub_port is None:
+                raise RealtimeError("the world process needs the socketcand hub's port: none")
+            self.can = open_can("socketcand", port=hub_port, channel=plan.can_channel)
+            self.can_description = f"socketcand hub 127.0.0.1:{hub_port} {plan.can_channel}"
+        else:
+            # kernel stamps (CLOCK_REALTIME): rebased to the common start by the act port
+            self.can = open_can(plan.can, channel=plan.can_channel)
+            self.can_description = f"{plan.can} {plan.can_channel}"
+        self._closers.append(getattr(self.can, "close", lambda: None))
+        self.rebase = plan.can != "socketcand"
+        self.act = HorizonCanPort(self.can)
+        self.gcs = assembly.make_gcs(scn)
+        if self.gcs is not None:
+            self._closers.append(self.gcs.close)
+        # one CAN connection carries the three plant nodes (a bench PC emulating them)
+        world = assembly.build_world(
+            scn,
+            assembly.WorldPorts(self.clock, self.uart, self.act, self.can, self.can, self.gcs),
+        )
+        self.planner, self.jetson, self.node = world.planner, world.jetson, world.plant_node
+        self.mavlink_frames: list[tuple[int, bytes]] = []  # (receive time [µs], frame)
+        self.jetson.rx.add_listener(
+            lambda r: self.mavlink_frames.append((self.clock.micros(), bytes(r.frame)))
+        )
+        self.nominal = world.nominal
+
+    def ready_info(self) -> dict[str, Any]:
+        return {"slave_path": self.slave_path}
+
+    def run(
+        self,
+        conn: Connection,
+        *,
+        t0_ns: int,
+        n_ticks: int,
+        spin_us: int,
+        release_slave: bool,
+    ) -> WorldReport | None:
+        self.clock.start(t0_ns)
+        if self.rebase:
+            self.act.offset_us = (time.time_ns() - time.monotonic_ns() + t0_ns) // 1000
+        if release_slave and self.pair is not None:
+            self.pair.release_slave_hold()  # the firmware has the slave open: EIO = it died
+        pacer = TickPacer(PacerParams(t0_ns, spin_ns=spin_us * 1000), n_ticks)
+        ts = TimeSeries(n_ticks)
+        compute = np.zeros(n_ticks)
+        cpu = np.zeros(n_ticks)
+        node = self.node
+        started = False
+        for k in range(n_ticks):
+            pacer.wait(k)
+            if stop_requested(conn):
+                return None
+            a, a_cpu = time.perf_counter_ns(), time.thread_time_ns()
+            t_k = k * CONTROL_PERIOD_US
+            self.act.horizon_us = t_k
+            s = node.sample(t_k)
+            tau_act = node.tau_acting()
+            if not started and node.stats.pwm_ticks > 0:
+                node.mark_started()  # the firmware runs: every tick must bring its PWM
+                started = True
+            self.jetson.tick()
+            self._fill_row(ts, k, t_k, s, tau_act)
+            cpu[k] = (time.thread_time_ns() - a_cpu) * 1e-3
+            compute[k] = (time.perf_counter_ns() - a) * 1e-3
+            if (k + 1) * PROGRESS_STEPS // n_ticks != k * PROGRESS_STEPS // n_ticks:
+                conn.send(("progress", k + 1))
+        st = node.stats
+        return WorldReport(
+            data=ts.data,
+            rows=ts.rows,
+            lateness_us=pacer.lateness_us,
+            compute_us=compute,
+            cpu_us=cpu,
+            plant={
+                "pwm_ticks": st.pwm_ticks,
+                "tau_frames": st.tau_frames,
+                "deadline_misses": st.deadline_misses,
+                "ticks_checked": len(st.last_pwm_arrival_us),
+            },
+            pwm_arrival_us=list(st.last_pwm_arrival_us),
+            plant_rx_errors={
+                k: v for k, v in node.rx.totals().as_dict().items() if k != "frames_ok" and v
+            },
+            jetson=asdict(self.jetson.stats),
+            jetson_rx=self.jetson.rx.counters.as_dict(),
+            uart=serial_report(self.uart_description, self.uart),
+            can_port=port_counts(self.can),
+            can_description=self.can_description,
+            gcs=asdict(self.gcs.stats) if self.gcs is not None else None,
+            mavlink_frames=self.mavlink_frames,
+        )
+
+    def _fill_row(
+        self, ts: TimeSeries, k: int, t_us: int, s: Any, tau_act: tuple[float, float, float]
+    ) -> None:
+        """Truth, reference, errors, τ acting and the true lumped disturbance (as fil)."""
+        ref = self.planner.reference(t_us)
+        row = ts.data[k]
+        c = ts.index
+        row[c["t_s"]] = t_us * 1e-6
+        row[c["x"] : c["x"] + 7] = (s.x, s.y, s.z, s.theta, s.u, s.r, s.w)
+        row[c["x_r"] : c["x_r"] + 7] = (ref.x, ref.y, ref.z, ref.theta, ref.u, ref.r, ref.w)
+        e = body_errors(Pose(ref.x, ref.y, ref.z, ref.theta), Pose(s.x, s.y, s.z, s.theta))
+        row[c["x_e"] : c["x_e"] + 4] = (e.x_e, e.y_e, e.z_e, e.theta_e)
+        row[c["tau_u_act"] : c["tau_u_act"] + 3] = tau_act
+        plant = self.node.plant
+        omega = plant.disturbance.omega(t_us)
+        water = plant.disturbance.water_velocity(t_us)
+        du, dr, dw = accelerations(plant.params, s, tau_act, omega, water)
+        n = self.nominal
+        # true lumped disturbance: true acceleration − b_nom·τ (Eq. 12 channels)
+        row[c["f_u"] : c["f_u"] + 3] = (
+            du - n.a3 * tau_act[0],
+            dr - n.b3 * tau_act[2],
+            dw - n.c3 * tau_act[1],
+        )
+        ts.rows = k + 1
+
+    def close(self) -> None:
+        for closer in reversed(self._closers):
+            with contextlib.suppress(Exception):
+                closer()
