@@ -161,9 +161,7 @@ def main() -> int:
         t = time_ticks(inputs, kind, args.repeat)
         print(f"{kind.value:14s} {t['core']:13.1f} {t['binding']:16.1f} {t['float']:14.1f}")
 
-    scn = config.load("spiral").with_overrides(
-        ["beta=5", "firmware=fixed", "output.figures=false"]
-    )
+    scn = config.load("spiral").with_overrides(["beta=5", "firmware=fixed", "output.figures=false"])
     res = inprocess.run(scn)
     dur = res.summary.as_dict()["duration_s"]
     print(

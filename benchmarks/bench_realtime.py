@@ -63,7 +63,8 @@ def main() -> None:
     for direction, u in t["uart"].items():
         print(
             f"UART {direction:<16} max {u['max_bytes_per_tick']} B/tick, mean "
-            f"{rt['uart_mean_bytes_per_tick'][direction] or 0.0:.1f} of {u['budget_bytes_per_tick']} B; over budget "
+            f"{rt['uart_mean_bytes_per_tick'][direction] or 0.0:.1f} of "
+            f"{u['budget_bytes_per_tick']} B; over budget "
             f"{u['over_budget_ticks']} ticks, dropped {u['dropped_bytes']} B"
         )
     c = t["can"]

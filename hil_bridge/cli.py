@@ -6,11 +6,11 @@ registry, not if/elif). The command name is read first and only that command's m
 imported and its parser built: ``tasr-fil --help`` and ``--version`` import no command
 module, ``tasr-fil params`` none of the run machinery.
 
-Exit status: 0 success; 1 a check that failed (``replay``, ``icd --check``, ``vectors``), a
-run stopped by ``faults.stop_after_s`` or an internal error; 2 bad input (arguments,
-scenario, files, output directory); 3 a fatal timing violation; 128 + n on signal n (130
-Ctrl-C, 143 SIGTERM). Every error ends in one line on stderr, ``tasr-fil CMD: error: ...``,
-never a traceback.
+Exit status: 0 success; 1 a check that failed (``replay``, ``icd --check``, ``vectors``) or
+an internal error; 2 an error of the emulator's own (bad input: arguments, scenario, files,
+output directory; a run stopped by ``faults.stop_after_s``); 3 a fatal timing violation;
+128 + n on signal n (130 Ctrl-C, 143 SIGTERM). Every error ends in one line on stderr
+(``tasr-fil CMD: error: ...``), never a traceback.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ from pathlib import Path
 from types import FrameType
 from typing import Any, NoReturn
 
-from hil_bridge.errors import BridgeError, RecordingInterrupted, RunAborted
+from hil_bridge.errors import BridgeError, RecordingInterrupted
 
 PROG = "tasr-fil"
 DISTRIBUTION = "tasr-fil"  # the installed distribution whose version --version prints
@@ -235,8 +235,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BrokenPipeError:
         _silence_stdout()
         return EXIT_SIGPIPE
-    except RunAborted as exc:  # a rehearsed crash (faults.stop_after_s): not bad input
-        return _fail(label, f"error: {_one_line(exc)}", EXIT_INTERNAL)
     except BridgeError as exc:
         return _fail(label, f"error: {_one_line(exc)}", EXIT_USAGE)
     except OSError as exc:

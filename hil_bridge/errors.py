@@ -89,5 +89,5 @@ class RunInterrupted(RecordingInterrupted):
         self.args = (f"real-time run interrupted by signal {signum}; its processes were stopped",)
 
 
-class RunAborted(BridgeError, RuntimeError):
+class RunAborted(BridgeError, RuntimeError):  # noqa: N818  # a planned stop, not a fault
     """The run was stopped on purpose mid-way (``faults.stop_after_s``, crash rehearsal)."""

@@ -30,10 +30,20 @@ tau_u_act ...       τ acting on the plant (= command for ideal actuators; B(γ)
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
+
+from sim_plant.dynamics import accelerations
+
+if TYPE_CHECKING:
+    from firmware_py.reference.backstepping import BodyErrors
+    from firmware_py.reference.controller import ControlOutput
+    from firmware_py.reference.params import NominalModel
+    from firmware_py.signals import Reference
+    from sim_plant.dynamics import PlantState
+    from sim_plant.plant import Plant
 
 COLUMNS: tuple[str, ...] = (
     "t_s",
@@ -91,3 +101,54 @@ def load(path: Path) -> dict[str, FloatArray]:
         return {name: table[:, i] for i, name in enumerate(header)}
     with np.load(path) as npz:
         return {name: npz[name] for name in npz.files}
+
+
+def write_world_row(
+    ts: TimeSeries,
+    k: int,
+    *,
+    t_us: int,
+    s: PlantState,
+    ref: Reference,
+    errors: BodyErrors,
+    tau_act: tuple[float, float, float],
+    plant: Plant,
+    nominal: NominalModel,
+) -> None:
+    """Row ``k``: truth, reference, Eq. 15 errors, τ acting and the true lumped disturbance.
+
+    The true lumped disturbance of each LESO channel is the plant's true acceleration minus
+    the nominal input gain times the acting τ (Eq. 12's f). Every mode fills its rows here.
+    """
+    row = ts.data[k]
+    c = ts.index
+    row[c["t_s"]] = t_us * 1e-6
+    row[c["x"] : c["x"] + 7] = (s.x, s.y, s.z, s.theta, s.u, s.r, s.w)
+    row[c["x_r"] : c["x_r"] + 7] = (ref.x, ref.y, ref.z, ref.theta, ref.u, ref.r, ref.w)
+    row[c["x_e"] : c["x_e"] + 4] = (errors.x_e, errors.y_e, errors.z_e, errors.theta_e)
+    row[c["tau_u_act"] : c["tau_u_act"] + 3] = tau_act
+    omega = plant.disturbance.omega(t_us)
+    water = plant.disturbance.water_velocity(t_us)
+    du, dr, dw = accelerations(plant.params, s, tau_act, omega, water)
+    row[c["f_u"] : c["f_u"] + 3] = (
+        du - nominal.a3 * tau_act[0],
+        dr - nominal.b3 * tau_act[2],
+        dw - nominal.c3 * tau_act[1],
+    )
+    ts.rows = k + 1
+
+
+def write_control_row(ts: TimeSeries, k: int, o: ControlOutput | None) -> None:
+    """Row ``k``'s firmware internals: outer loop, TDs, LESOs and τ (zero τ without a law)."""
+    row = ts.data[k]
+    c = ts.index
+    if o is None:  # a tick without a control result applied zero τ
+        row[c["tau_u"] : c["tau_u"] + 6] = 0.0
+        return
+    row[c["u_d"] : c["u_d"] + 17] = (
+        o.u_d, o.r_d, o.w_d, o.u_d_dot, o.r_d_dot, o.w_d_dot, o.td_u_v1, o.td_r_v1,
+        o.z1u, o.z2u, o.z3u, o.z1r, o.z2r, o.z3r, o.z1w, o.z2w, o.z3w,
+    )  # fmt: skip
+    row[c["tau_u"] : c["tau_u"] + 6] = (
+        o.tau_u, o.tau_w, o.tau_r, o.tau_u_cmd, o.tau_w_cmd, o.tau_r_cmd,
+    )  # fmt: skip

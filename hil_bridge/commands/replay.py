@@ -200,11 +200,10 @@ def replay(path: Path, overrides: Sequence[str] = ()) -> ReplayResult:
         ticks += 1
         recorded_state = None
     if ticks == 0:
-        realtime = scn.mode == "realtime"
-        why = "a real-time run does not record the firmware's HAL I/O; " if realtime else ""
         raise RecordingError(
-            f"recording {str(path)!r} has no {IO_TOPIC} ticks to replay ({why}it must come from "
-            "a lockstep run: mode = 'lockstep' with output.mcap = true)"
+            f"recording {str(path)!r} has no {IO_TOPIC} ticks to replay (it must come from a "
+            "run with output.mcap = true in lockstep or real-time mode, where the firmware "
+            "runs behind the HAL taps)"
         )
     truncated = not (scan.finished and scan.data_complete)
     return ReplayResult(ticks, differing, first, truncated, tuple(overrides))

@@ -38,7 +38,6 @@ from firmware_py.stm32.hal import Hal
 from hil_bridge import assembly
 from hil_bridge.config import Config
 from hil_bridge.errors import RunAborted
-from hil_bridge.fil import _record_end, _record_tick, record_start, rx_hook_install
 from hil_bridge.plant_node import PlantNode
 from hil_bridge.ports.can_emulated import EmulatedCanBus
 from hil_bridge.ports.can_faults import CanFault, FaultKind
@@ -46,6 +45,7 @@ from hil_bridge.ports.gcs import GcsEndpoint
 from hil_bridge.ports.taps import CapturePwm, TapCan, TapSerial, TickIo
 from hil_bridge.ports.uart_emulated import UartPair
 from hil_bridge.recording import CandumpWriter, ChannelWriter, Recorder, TlogWriter
+from hil_bridge.recording.lockstep import listen, record_end, record_start, record_tick
 from hil_bridge.scheduler import Scheduler
 from hil_bridge.summary import (
     CanBudget,
@@ -64,9 +64,8 @@ from hil_bridge.summary import (
     summarize,
     with_schedule,
 )
-from hil_bridge.timeseries import TimeSeries
+from hil_bridge.timeseries import TimeSeries, write_control_row, write_world_row
 from protocols.timing import can_budget_bits, uart_budget_bytes
-from sim_plant.dynamics import accelerations
 
 ProgressFn = Callable[[int, int], None]
 SENSOR_NODES = ("act", "imu", "depth")
@@ -219,7 +218,7 @@ def run(
     truth: dict[int, Any] = {}
     wall0 = time.perf_counter()
     stm32_phase = 0 if scn.link.ideal else scn.link.stm32_phase_us
-    rx_hook_install(fil, tlog)
+    listen(fil, tlog)
 
     def plant_task(now: int) -> None:
         s = fil.plant_node.sample(now)
@@ -254,9 +253,13 @@ def run(
         s, tau_act, ref = truth.pop(t_k)
         errors = body_errors(Pose(ref.x, ref.y, ref.z, ref.theta), Pose(s.x, s.y, s.z, s.theta))
         sample = TickSample(k, t_k, s, tau_act, report, ref, errors)
-        _fill_row(fil, ts, sample)
+        write_world_row(
+            ts, k, t_us=t_k, s=s, ref=ref, errors=errors, tau_act=tau_act,
+            plant=fil.plant_node.plant, nominal=fil.nominal,
+        )  # fmt: skip
+        write_control_row(ts, k, report.result.control if report.result is not None else None)
         if writer is not None:
-            _record_tick(fil, writer, candump, sample)
+            record_tick(fil, writer, candump, sample)
         if progress is not None and (k % max(1, n_ticks // 50) == 0 or k == n_ticks - 1):
             progress(k + 1, n_ticks)
 
@@ -278,7 +281,7 @@ def run(
         if writer is not None and fil.reports:
             # let the last tick's frames finish on the bus before they are drained
             fil.sched.run_until(end + CONTROL_PERIOD_US - stm32_phase - 1)
-            _record_end(fil, writer, candump, len(fil.reports) - 1)
+            record_end(fil, writer, candump, len(fil.reports) - 1)
     wall = time.perf_counter() - wall0
     summary = summarize(scn, ts, "lockstep")
     summary.timing = timing_section(fil)
@@ -291,48 +294,6 @@ def run(
     )
     fatal = summary.timing.violations.fatal_lines(scn.timing.fatal)
     return LockstepResult(RunResult(scn, ts, summary, wall), fil, outputs, fatal)
-
-
-def _fill_row(fil: LockstepRig, ts: TimeSeries, sample: TickSample) -> None:
-    k, t_us, s, tau_act, report, ref, e = (
-        sample.k,
-        sample.t_us,
-        sample.state,
-        sample.tau_act,
-        sample.report,
-        sample.ref,
-        sample.errors,
-    )
-    row = ts.data[k]
-    c = ts.index
-    row[c["t_s"]] = t_us * 1e-6
-    row[c["x"] : c["x"] + 7] = (s.x, s.y, s.z, s.theta, s.u, s.r, s.w)
-    row[c["x_r"] : c["x_r"] + 7] = (ref.x, ref.y, ref.z, ref.theta, ref.u, ref.r, ref.w)
-    row[c["x_e"] : c["x_e"] + 4] = (e.x_e, e.y_e, e.z_e, e.theta_e)
-    res = report.result
-    if res is not None:
-        o = res.control
-        row[c["u_d"]: c["u_d"] + 17] = (
-            o.u_d, o.r_d, o.w_d, o.u_d_dot, o.r_d_dot, o.w_d_dot, o.td_u_v1, o.td_r_v1,
-            o.z1u, o.z2u, o.z3u, o.z1r, o.z2r, o.z3r, o.z1w, o.z2w, o.z3w,
-        )  # fmt: skip
-        row[c["tau_u"]: c["tau_u"] + 6] = (
-            o.tau_u, o.tau_w, o.tau_r, o.tau_u_cmd, o.tau_w_cmd, o.tau_r_cmd,
-        )  # fmt: skip
-    else:
-        row[c["tau_u"] : c["tau_u"] + 6] = 0.0
-    row[c["tau_u_act"] : c["tau_u_act"] + 3] = tau_act
-    plant = fil.plant_node.plant
-    nominal = fil.nominal
-    omega = plant.disturbance.omega(t_us)
-    water = plant.disturbance.water_velocity(t_us)
-    du, dr, dw = accelerations(plant.params, s, tau_act, omega, water)
-    row[c["f_u"] : c["f_u"] + 3] = (
-        du - nominal.a3 * tau_act[0],
-        dr - nominal.b3 * tau_act[2],
-        dw - nominal.c3 * tau_act[1],
-    )
-    ts.rows = k + 1
 
 
 def timing_section(rig: LockstepRig) -> Timing:

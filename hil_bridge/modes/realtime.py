@@ -57,7 +57,7 @@ from hil_bridge.processes.plan import LinkPlan, plan_links
 from hil_bridge.processes.reports import AGE_COLUMNS, CONTROL_COLUMNS
 from hil_bridge.processes.results import Collected, can_bits, link_section, merge, timing_section
 from hil_bridge.processes.supervisor import Supervisor, hub_running, sigterm_raises
-from hil_bridge.recording import CandumpWriter, ChannelWriter, Recorder, TickView
+from hil_bridge.recording import CandumpWriter, ChannelWriter, Recorder, TickView, TlogWriter
 from hil_bridge.recording import channels as ch
 from hil_bridge.recording.events import Freshness
 from hil_bridge.recording.messages import (
@@ -206,9 +206,11 @@ def _record(scn: Config, out_dir: Path, ts: TimeSeries, c: Collected) -> list[Pa
     """run.mcap on the channels of every mode (:mod:`hil_bridge.recording.channels`) and
     run.log (candump of the hub).
 
-    Not observed here, so left empty: /stm32/io, /uart/*, /mavlink/decoded and /tf/leso
-    (the firmware process reports no HAL bytes and no position fix). /can/decoded is the
-    hub's frames through a receiver that accepts every DBC message (link ``can:hub``).
+    /stm32/io is what crossed the firmware process's HAL each tick (its taps; replay
+    feeds it back), and run.tlog every MAVLink frame the two receivers accepted, at its
+    receive time. Not observed here, so left empty: /uart/*, /mavlink/decoded and /tf/leso
+    (the firmware process reports no position fix). /can/decoded is the hub's frames
+    through a receiver that accepts every DBC message (link ``can:hub``).
     """
     mcap_path = out_dir / "run.mcap"
     files = [mcap_path]
@@ -256,6 +258,9 @@ def _record(scn: Config, out_dir: Path, ts: TimeSeries, c: Collected) -> list[Pa
                 )
             )
             t_ns = log_t_us * 1000
+            if fw is not None and k < len(fw.io_ticks):
+                io = fw.io_ticks[k]
+                out.write(ch.IO, int(str(io["t_us"])) * 1000, io)
             group = frames.get(k, [])
             if group:
                 t_group = max(t_ns, max(f.t_us for f in group) * 1000)  # the last tick's tail
@@ -297,6 +302,15 @@ def _record(scn: Config, out_dir: Path, ts: TimeSeries, c: Collected) -> list[Pa
                     pwm_arrival_after_tick_us=pwm_late.get(k),
                 ),
             )
+    tlog_path = out_dir / "run.tlog"
+    received = sorted(
+        [*(fw.mavlink_frames if fw is not None else []), *w.mavlink_frames],
+        key=lambda item: item[0],
+    )
+    with TlogWriter(tlog_path) as tlog:
+        for t_rx, frame in received:
+            tlog.write(max(0, t_rx), frame)
+    files.append(tlog_path)
     if c.hub_frames:
         log_path = out_dir / "run.log"
         with CandumpWriter(log_path, scn.link.can.channel) as candump:

@@ -40,8 +40,7 @@ from hil_bridge.processes.reports import (
     port_counts,
     serial_report,
 )
-from hil_bridge.timeseries import TimeSeries
-from sim_plant.dynamics import accelerations
+from hil_bridge.timeseries import TimeSeries, write_world_row
 
 PROGRESS_STEPS = 100  # progress reports per run: one per percent (a display's 25 % lands)
 
@@ -102,7 +101,11 @@ class FirmwareSide:
             io = self.io
             io.t_us = self.tick_clock.latch()
             io.uart_in, io.uart_out, io.can_in, io.can_out, io.pwm = (
-                bytearray(), bytearray(), [], [], []
+                bytearray(),
+                bytearray(),
+                [],
+                [],
+                [],
             )
             report = self.app.tick()
             cpu[k] = (time.thread_time_ns() - a_cpu) * 1e-3
@@ -263,28 +266,13 @@ class WorldSide:
     def _fill_row(
         self, ts: TimeSeries, k: int, t_us: int, s: Any, tau_act: tuple[float, float, float]
     ) -> None:
-        """Truth, reference, errors, τ acting and the true lumped disturbance (as fil)."""
+        """Truth, reference, errors, τ acting and the true lumped disturbance (as lockstep)."""
         ref = self.planner.reference(t_us)
-        row = ts.data[k]
-        c = ts.index
-        row[c["t_s"]] = t_us * 1e-6
-        row[c["x"] : c["x"] + 7] = (s.x, s.y, s.z, s.theta, s.u, s.r, s.w)
-        row[c["x_r"] : c["x_r"] + 7] = (ref.x, ref.y, ref.z, ref.theta, ref.u, ref.r, ref.w)
         e = body_errors(Pose(ref.x, ref.y, ref.z, ref.theta), Pose(s.x, s.y, s.z, s.theta))
-        row[c["x_e"] : c["x_e"] + 4] = (e.x_e, e.y_e, e.z_e, e.theta_e)
-        row[c["tau_u_act"] : c["tau_u_act"] + 3] = tau_act
-        plant = self.node.plant
-        omega = plant.disturbance.omega(t_us)
-        water = plant.disturbance.water_velocity(t_us)
-        du, dr, dw = accelerations(plant.params, s, tau_act, omega, water)
-        n = self.nominal
-        # true lumped disturbance: true acceleration − b_nom·τ (Eq. 12 channels)
-        row[c["f_u"] : c["f_u"] + 3] = (
-            du - n.a3 * tau_act[0],
-            dr - n.b3 * tau_act[2],
-            dw - n.c3 * tau_act[1],
-        )
-        ts.rows = k + 1
+        write_world_row(
+            ts, k, t_us=t_us, s=s, ref=ref, errors=e, tau_act=tau_act, plant=self.node.plant,
+            nominal=self.nominal,
+        )  # fmt: skip
 
     def close(self) -> None:
         for closer in reversed(self._closers):

@@ -24,15 +24,15 @@ def _run(*overrides: str) -> RunResult:
 
 
 def test_spiral_beta1_tracks_through_the_full_actuator_chain() -> None:
-    rms = _run("beta=1").summary["rms_settled"]
+    rms = _run("beta=1").summary.as_dict()["rms_settled"]
     for axis in ("x", "y", "z"):
         assert rms[axis] <= 0.05, axis
     assert rms["theta"] <= 0.05
 
 
 def test_allocation_saturation_is_counted_and_reported() -> None:
-    quiet = _run("beta=1").summary["allocation"]
-    heavy = _run("beta=5").summary["allocation"]
+    quiet = _run("beta=1").summary.as_dict()["allocation"]
+    heavy = _run("beta=5").summary.as_dict()["allocation"]
     assert 0.0 <= quiet["fraction_reduced"] < heavy["fraction_reduced"] <= 1.0
     assert heavy["heave_reduced"] > 0  # heave while surging is what the jets cannot give
 

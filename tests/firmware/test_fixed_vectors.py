@@ -23,8 +23,8 @@ from firmware_py.stm32.vectors import (
     replay,
 )
 from hil_bridge import config
-from hil_bridge.modes import inprocess
 from hil_bridge.cli import main
+from hil_bridge.modes import inprocess
 
 SETS = ["--set", "beta=5", "--set", "duration_s=6"]
 

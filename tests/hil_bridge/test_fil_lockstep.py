@@ -28,8 +28,8 @@ def _fil(name: str, *overrides: str) -> lockstep.LockstepResult:
 @pytest.mark.parametrize("beta", [1, 5])
 def test_ideal_links_reproduce_the_inprocess_loop_within_1_percent(name: str, beta: int) -> None:
     common = ("firmware=fixed", f"beta={beta}", "duration_s=60")
-    ref = inprocess.run(_scn(name, *common)).summary
-    got = _fil(name, *common, "link.ideal=true").run.summary
+    ref = inprocess.run(_scn(name, *common)).summary.as_dict()
+    got = _fil(name, *common, "link.ideal=true").run.summary.as_dict()
     for window in ("rms", "rms_settled"):
         for axis, value in ref[window].items():
             assert got[window][axis] == pytest.approx(value, rel=0.01), (window, axis)
@@ -37,7 +37,7 @@ def test_ideal_links_reproduce_the_inprocess_loop_within_1_percent(name: str, be
 
 
 def test_default_links_track_and_pass_every_timing_check() -> None:
-    r = _fil("spiral", "firmware=fixed", "duration_s=30").run.summary
+    r = _fil("spiral", "firmware=fixed", "duration_s=30").run.summary.as_dict()
     assert r["mode"] == "lockstep"
     assert r["timing"]["violations"] == {"freshness": 0, "budget": 0, "deadline": 0}
     for axis, value in r["rms_settled"].items():
@@ -60,7 +60,7 @@ def test_uart_outage_sends_the_firmware_to_failsafe_and_it_stays_there() -> None
     assert 1.0 < res.rig.reports[first_fs].t_us / 1e6 < 1.6
     assert all(s is State.FAILSAFE for s in states[first_fs:])  # latched until disarm
     assert all(r.pulses_us == failsafe_pulses() for r in res.rig.reports[first_fs:])
-    summary = res.run.summary
+    summary = res.run.summary.as_dict()
     assert summary["firmware_state"]["failsafe_entries"] == 1
     assert summary["timing"]["violations"]["freshness"] > 0
 
@@ -69,7 +69,7 @@ def test_can_faults_are_dropped_and_counted_and_the_run_survives() -> None:
     res = _fil(
         "spiral", "firmware=fixed", "duration_s=25", "faults.can_corrupt_probability=0.05", "seed=3"
     )
-    s = res.run.summary
+    s = res.run.summary.as_dict()
     errors = s["links"]["can"]["stm32_rx_errors"]
     assert errors.get("crc_error", 0) > 0
     assert s["firmware_state"]["final"] == "TRACKING"

@@ -7,8 +7,8 @@ from __future__ import annotations
 import pytest
 
 from hil_bridge import config
-from hil_bridge.modes import realtime
 from hil_bridge.errors import RealtimeChildError
+from hil_bridge.modes import realtime
 from hil_bridge.ports.pty import PtySerialPair
 from protocols.mavlink_codec import DEFAULT_SIGNING_KEY, stm32_receiver
 from protocols.mavlink_messages import PositionTargetLocalNed, VisionPositionEstimate

@@ -97,7 +97,7 @@ def test_can_load_and_the_pwm_deadline_check(runs: dict[str, Any]) -> None:
 def test_recording_and_candump_are_readable(runs: dict[str, Any]) -> None:
     rt: RealtimeResult = runs["rt"]
     out: Path = runs["out"]
-    assert [p.name for p in rt.files] == ["run.mcap", "run.log"]
+    assert [p.name for p in rt.files] == ["run.mcap", "run.tlog", "run.log"]
     info = recording.summarize(out / "run.mcap")
     assert info["topics"]["/tick"]["count"] == TICKS
     assert info["topics"]["/timing/realtime"]["count"] == TICKS

@@ -15,8 +15,8 @@ from pathlib import Path
 import pytest
 
 from hil_bridge import config
-from hil_bridge.modes import realtime
 from hil_bridge.errors import RealtimeChildError
+from hil_bridge.modes import realtime
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 

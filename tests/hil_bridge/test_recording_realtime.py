@@ -15,7 +15,6 @@ from mcap.reader import make_reader
 from hil_bridge.cli import main
 from hil_bridge.commands.inspect import inspect
 from hil_bridge.commands.replay import replay
-from hil_bridge.errors import RecordingError
 from hil_bridge.recording import channels, read_messages
 from tests.hil_bridge.recording_checks import schema_errors
 
@@ -82,7 +81,7 @@ def test_inspect_reads_both_modes(runs: dict[str, Path]) -> None:
         assert s["states"]["ticks"].get("TRACKING", 0) > TICKS // 2, mode
 
 
-def test_replay_names_what_a_realtime_recording_lacks(runs: dict[str, Path]) -> None:
-    with pytest.raises(RecordingError, match="real-time run does not record"):
-        replay(runs["realtime"])
+def test_replay_reproduces_either_recording(runs: dict[str, Path]) -> None:
+    # the real-time firmware process taps its HAL as lockstep does (/stm32/io)
+    assert replay(runs["realtime"]).identical
     assert replay(runs["lockstep"]).identical

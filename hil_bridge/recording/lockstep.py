@@ -1,0 +1,221 @@
+"""The lockstep mode's recording: what its emulated links and HAL taps saw, per tick.
+
+The lockstep mode hands each finished tick to :func:`record_tick`; this writes the shared
+channels through the :class:`~hil_bridge.recording.writer.ChannelWriter` (``/tick``, the
+Foxglove frames, ``/log``) and the lockstep-only ones from the rig's ports: ``/stm32/io``
+(the HAL taps), ``/uart/*`` chunks and ``/can/frames`` drained from the emulated links,
+the decoded records the receivers' listeners collected, the candump log and ``/timing``
+(written once a tick is over on every link). :func:`listen` registers those listeners.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Protocol
+
+from firmware_py.jetson.node import JetsonNode
+from firmware_py.jetson.planner import Planner
+from firmware_py.reference.backstepping import BodyErrors
+from firmware_py.signals import CONTROL_PERIOD_US, Reference
+from firmware_py.stm32.app import AppConfig, FirmwareApp, TickReport
+from hil_bridge.config import Config
+from hil_bridge.plant_node import PlantNode
+from hil_bridge.ports.can_emulated import EmulatedCanBus
+from hil_bridge.ports.taps import TickIo
+from hil_bridge.ports.uart_emulated import UartPair
+from hil_bridge.recording import channels as ch
+from hil_bridge.recording.events import Freshness
+from hil_bridge.recording.logs import CandumpWriter, TlogWriter
+from hil_bridge.recording.messages import (
+    can_decoded_record,
+    can_frame_message,
+    control_fields,
+    frames_of_tick,
+    mavlink_decoded_record,
+    timing_message,
+    uart_chunk_message,
+)
+from hil_bridge.recording.recorder import Recorder
+from hil_bridge.recording.writer import ChannelWriter, TickView
+from hil_bridge.scheduler import Scheduler
+from protocols.can_codec import DecodedCanFrame
+from protocols.mavlink_codec import Received
+from protocols.timing import can_budget_bits
+from sim_plant.dynamics import PlantState
+
+
+class Rig(Protocol):
+    """What the recording reads of a lockstep rig (``modes.lockstep.LockstepRig``)."""
+
+    scn: Config
+    sched: Scheduler
+    uart: UartPair
+    bus: EmulatedCanBus
+    jetson: JetsonNode
+    app: FirmwareApp
+    plant_node: PlantNode
+    io: TickIo
+    decoded_mavlink: list[dict[str, Any]]
+    decoded_can: list[dict[str, Any]]
+
+
+class Sample(Protocol):
+    """One finished tick (``modes.lockstep.TickSample``, a frozen record)."""
+
+    @property
+    def k(self) -> int: ...
+    @property
+    def t_us(self) -> int: ...
+    @property
+    def state(self) -> PlantState: ...
+    @property
+    def tau_act(self) -> tuple[float, float, float]: ...
+    @property
+    def report(self) -> TickReport: ...
+    @property
+    def ref(self) -> Reference: ...
+    @property
+    def errors(self) -> BodyErrors: ...
+
+
+def record_fields(rec: Any) -> dict[str, Any]:
+    """A dataclass record's fields as a JSON-ready dict (ClassVars excluded)."""
+    out: dict[str, Any] = {}
+    for f in dataclasses.fields(rec):
+        v = getattr(rec, f.name)
+        out[f.name] = list(v) if isinstance(v, tuple) else v
+    return out
+
+
+def listen(fil: Rig, tlog: TlogWriter | None) -> None:
+    """Listen on the receivers: every MAVLink frame that passes goes to the tlog (receive
+    time), and every decoded MAVLink record and CAN frame to the tick's /mavlink/decoded
+    and /can/decoded messages."""
+    if tlog is None:
+        return
+    clock = fil.sched.clock
+    for link, receiver in (("jetson_to_stm32", fil.app.rx), ("stm32_to_jetson", fil.jetson.rx)):
+
+        def logged(r: Received, _link: str = link) -> None:
+            now = clock.micros()
+            tlog.write(now, r.frame)
+            fil.decoded_mavlink.append(
+                mavlink_decoded_record(now, _link, r.message.msg_name(), record_fields(r.message))
+            )
+
+        receiver.add_listener(logged)
+    for node, can_rx in (("stm32", fil.app.can_rx), ("act", fil.plant_node.rx)):
+
+        def can_logged(d: DecodedCanFrame, _node: str = node) -> None:
+            fil.decoded_can.append(can_decoded_record(_node, d))  # raw and physical values
+
+        can_rx.add_listener(can_logged)
+
+
+def record_start(rec: Recorder, planner: Planner, cfg: AppConfig) -> ChannelWriter:
+    """Register the channel table on ``rec`` and write the scene (the planned path);
+    ``cfg`` gives the input age limits the /log events use."""
+    writer = ChannelWriter(rec, Freshness(tuple(cfg.stale_us), tuple(cfg.failsafe_us)))
+    refs = (planner.reference(k * CONTROL_PERIOD_US) for k in range(planner.tick_count))
+    writer.scene(0, [(r.x, r.y, r.z) for r in refs])
+    return writer
+
+
+def record_tick(
+    fil: Rig, rec: ChannelWriter, candump: CandumpWriter | None, sample: Sample
+) -> None:
+    """Write tick ``sample.k`` (and the /timing of the tick before it, now complete)."""
+    k, t_us, s, tau_act, report, ref, e = (
+        sample.k,
+        sample.t_us,
+        sample.state,
+        sample.tau_act,
+        sample.report,
+        sample.ref,
+        sample.errors,
+    )
+    t_ns = report.t_us * 1000
+    res, meas = report.result, report.measurement
+    rec.tick(
+        TickView(
+            k=k,
+            t_us=t_us,
+            log_t_us=report.t_us,
+            state=report.state.name,
+            truth=(s.x, s.y, s.z, s.theta, s.u, s.r, s.w),
+            reference=(ref.x, ref.y, ref.z, ref.theta, ref.u, ref.r, ref.w),
+            errors=(float(e.x_e), float(e.y_e), float(e.z_e), float(e.theta_e)),
+            firmware=control_fields(res.control) if res is not None else {},
+            tau_acting=tau_act,
+            ages_us=report.ages_us,
+            pwm_us=report.pulses_us,
+            fix_xy=(meas.x, meas.y) if meas is not None else None,
+        )
+    )
+    rec.write(ch.IO, t_ns, fil.io.to_json())
+    for topic, decoded in (
+        (ch.MAVLINK_DECODED, fil.decoded_mavlink),
+        (ch.CAN_DECODED, fil.decoded_can),
+    ):
+        if decoded:
+            rec.write(topic, t_ns, frames_of_tick(k, decoded))
+            decoded.clear()
+    for chunk in fil.uart.a_to_b.drain_chunks():
+        rec.write(
+            "/uart/jetson_to_stm32", chunk.t_us * 1000, uart_chunk_message(chunk, "jetson_to_stm32")
+        )
+    for chunk in fil.uart.b_to_a.drain_chunks():
+        rec.write(
+            "/uart/stm32_to_jetson", chunk.t_us * 1000, uart_chunk_message(chunk, "stm32_to_jetson")
+        )
+    frames = fil.bus.drain_frames()
+    if frames:
+        rec.write(ch.CAN_FRAMES, t_ns, frames_of_tick(k, [can_frame_message(f) for f in frames]))
+        rec.can_faults(t_ns, frames)
+        if candump is not None:
+            for frame in frames:
+                candump.write(frame.end_ns // 1000, frame.arbitration_id, frame.data)
+    if k > 0:
+        _record_timing(fil, rec, k - 1)  # the previous tick is complete on every link
+
+
+def _record_timing(fil: Rig, rec: ChannelWriter, k: int) -> None:
+    """/timing of tick k: bytes and bits that STARTED in it (call once tick k is over)."""
+    # the PWM frames of tick k are checked at the sensor instant of tick k + 1
+    arrival = fil.plant_node.stats.arrival_by_tick.get(k)
+    late = None if arrival is None else arrival - k * CONTROL_PERIOD_US
+    rec.write(
+        ch.TIMING,
+        (k * CONTROL_PERIOD_US + CONTROL_PERIOD_US) * 1000,
+        timing_message(
+            k,
+            uart_jetson_to_stm32_bytes=fil.uart.a_to_b.bytes_in_tick(k),
+            uart_stm32_to_jetson_bytes=fil.uart.b_to_a.bytes_in_tick(k),
+            uart_budget_bytes=fil.uart.a_to_b.budget_bytes,
+            can_bits=fil.bus.bits_in_tick(k),
+            can_budget_bits=can_budget_bits(fil.scn.link.can.bitrate),
+            pwm_arrival_after_tick_us=late,
+        ),
+    )
+
+
+def record_end(fil: Rig, rec: ChannelWriter, candump: CandumpWriter | None, last_tick: int) -> None:
+    """After the last tick: its frames and chunks still on the links, and its /timing."""
+    t_end_ns = (last_tick + 1) * CONTROL_PERIOD_US * 1000
+    for chunk in fil.uart.a_to_b.drain_chunks():
+        rec.write(
+            "/uart/jetson_to_stm32", chunk.t_us * 1000, uart_chunk_message(chunk, "jetson_to_stm32")
+        )
+    for chunk in fil.uart.b_to_a.drain_chunks():
+        rec.write(
+            "/uart/stm32_to_jetson", chunk.t_us * 1000, uart_chunk_message(chunk, "stm32_to_jetson")
+        )
+    frames = fil.bus.drain_frames()
+    if frames:
+        items = [can_frame_message(f) for f in frames]
+        rec.write(ch.CAN_FRAMES, t_end_ns, frames_of_tick(last_tick, items))
+        rec.can_faults(t_end_ns, frames)
+        if candump is not None:
+            for frame in frames:
+                candump.write(frame.end_ns // 1000, frame.arbitration_id, frame.data)
+    _record_timing(fil, rec, last_tick)
