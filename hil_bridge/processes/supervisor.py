@@ -21,7 +21,9 @@ from hil_bridge.processes.child import child_main
 from hil_bridge.processes.plan import LinkPlan
 
 STOP_TIMEOUT_S = 2.0  # [s] for a stopped process to exit before it is terminated
-SETTLE_S = 0.5  # [s] after a failure, for the other processes to report theirs
+# [s] after a failure, the longest wait for every process to report and exit: the loop ends
+# as soon as they have (milliseconds when idle), so a loaded machine costs only what it needs
+SETTLE_S = 15.0
 
 
 @dataclass

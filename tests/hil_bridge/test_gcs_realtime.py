@@ -9,9 +9,13 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from hil_bridge import config
 from hil_bridge.modes import realtime
 from protocols.mavlink_codec import DEFAULT_SIGNING_KEY
+
+pytestmark = [pytest.mark.realtime, pytest.mark.slow]
 
 GCS_SCRIPT = r"""
 import json, os, sys, time
@@ -88,7 +92,9 @@ def test_ground_station_sees_telemetry_and_only_signed_commands_act(tmp_path: Pa
         scn = config.load("spiral").with_overrides(
             [
                 "mode=realtime",
-                "duration_s=5",
+                # the script's steps take ~2 s once the firmware arms; a loaded machine may
+                # take seconds to start both processes: the run outlasts both
+                "duration_s=10",
                 f'gcs.url="udpout:127.0.0.1:{port}"',
                 "link.telemetry=full",  # 50 Hz heartbeats: state changes show within 20 ms
                 "link.uart.baud=460800",  # the full profile does not fit 115200

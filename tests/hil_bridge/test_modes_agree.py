@@ -19,6 +19,7 @@ import pytest
 from hil_bridge.cli import main
 
 MODES = ("inprocess", "lockstep", "realtime")
+pytestmark = [pytest.mark.realtime, pytest.mark.slow]
 SECTIONS = ("rms", "rms_settled", "tau", "td_rms_settled", "leso_after_10s", "parameters")
 
 

@@ -13,6 +13,8 @@ from hil_bridge.ports.pty import PtySerialPair
 from protocols.mavlink_codec import DEFAULT_SIGNING_KEY, stm32_receiver
 from protocols.mavlink_messages import PositionTargetLocalNed, VisionPositionEstimate
 
+pytestmark = [pytest.mark.realtime, pytest.mark.slow]
+
 TICKS = 50
 
 

@@ -18,6 +18,8 @@ from hil_bridge import config
 from hil_bridge.errors import RealtimeChildError
 from hil_bridge.modes import realtime
 
+pytestmark = [pytest.mark.realtime, pytest.mark.slow]
+
 REPO_ROOT = Path(__file__).resolve().parents[2]
 
 

@@ -18,6 +18,8 @@ from hil_bridge.commands.replay import replay
 from hil_bridge.recording import channels, read_messages
 from tests.hil_bridge.recording_checks import schema_errors
 
+pytestmark = [pytest.mark.realtime, pytest.mark.slow]
+
 TICKS = 100  # 2 s
 COMMON = ["--quiet", "--set", "duration_s=2", "--set", "output.figures=false"]
 
