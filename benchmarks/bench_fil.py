@@ -1,6 +1,7 @@
 """Lockstep firmware-in-the-loop speed: the 100 s spiral (5,000 ticks), recording on.
 
-Prints the wall time and real-time factor (median of N runs), then one profiled run's
+Prints the wall time as a multiple of the calib yardstick (:mod:`calib`, measured in the
+same process before and after) and the real-time factor (median of N runs), then one profiled run's
 breakdown of where the time goes: the STM32 firmware tick (its control law separately),
 the Jetson node, the plant's nodes (plant integration included), the links, the MAVLink and
 CAN codecs, and the recording. Usage:
@@ -17,6 +18,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from calib import Yardstick
+
 from hil_bridge import config
 from hil_bridge.modes import lockstep
 
@@ -30,8 +33,8 @@ PARTS = (
     ("MAVLink encode", "mavlink_codec.py", "encode"),
     ("MAVLink receive", "mavlink_codec.py", "feed"),
     ("CAN receive (E2E)", "can_codec.py", "feed_raw"),
-    ("CAN bus emulation", "links.py", "_advance"),
-    ("recording (MCAP, tlog, candump)", "fil.py", "_record_tick"),
+    ("CAN bus emulation", "ports/can_emulated.py", "_advance"),
+    ("recording (MCAP, tlog, candump)", "recording/lockstep.py", "record_tick"),
 )
 
 
@@ -52,15 +55,18 @@ def main() -> None:
     scn = config.load("spiral").with_overrides(["output.figures=false", *args.overrides])
     duration = scn.duration_s
     record = not args.no_record
+    yard = Yardstick()
     walls = [_run(scn, record) for _ in range(args.runs)]
     wall = statistics.median(walls)
+    yard.finish()
     print(
         f"FIL lockstep spiral, {duration:g} s simulated, firmware={scn.firmware}, "
         f"actuators={scn.actuators}, recording {'on' if record else 'off'}"
     )
+    print(yard.line())
     print(
-        f"wall: median {wall:.2f} s of {args.runs} (min {min(walls):.2f}, max "
-        f"{max(walls):.2f}); real-time factor {duration / wall:.1f}x"
+        f"wall: {yard.multiple(wall)}, median of {args.runs} (min {min(walls):.2f} s, max "
+        f"{max(walls):.2f} s); real-time factor {duration / wall:.1f}x on this machine"
     )
     prof = cProfile.Profile()
     with tempfile.TemporaryDirectory() as tmp:

@@ -15,6 +15,8 @@ import argparse
 import os
 from typing import Any
 
+from calib import Yardstick
+
 from hil_bridge import config
 from hil_bridge.modes import realtime
 
@@ -33,7 +35,9 @@ def main() -> None:
     scn = config.load("spiral").with_overrides(
         ["mode=realtime", f"duration_s={args.duration}", "output.figures=false", *args.overrides]
     )
+    yard = Yardstick()
     rr = realtime.run(scn, spin_us=args.spin_us)
+    yard.finish()
     s = rr.run.summary.as_dict()
     t = s["timing"]
     rt = s["realtime"]["timing"]
@@ -43,7 +47,7 @@ def main() -> None:
         f"spin {args.spin_us} µs, phase {rt['stm32_phase_us']} µs, {os.cpu_count()} CPUs, "
         f"load average {os.getloadavg()[0]:.2f}"
     )
-    print(f"wall {rr.run.wall_s:.2f} s")
+    print(f"wall {rr.run.wall_s:.2f} s; {yard.line()}")
     for name, label in (("world", "world (plant, Jetson)"), ("stm32", "firmware (STM32 app)")):
         d = rt[name]
         if d is None:
@@ -54,6 +58,8 @@ def main() -> None:
             f"missed periods {d['missed_periods']}"
         )
         print(f"{'':<22} compute wall [µs]   {_fmt(d['compute_us'])}")
+        p50 = d["compute_us"]["p50"]
+        print(f"{'':<22} compute wall p50    {1e-6 * p50 / yard.seconds:.5f} calib per tick")
         print(f"{'':<22} compute CPU  [µs]   {_fmt(d['compute_cpu_us'])}")
     dl = t["deadline"]
     print(

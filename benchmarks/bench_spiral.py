@@ -1,6 +1,8 @@
 """Closed-loop speed: the 100 s spiral (5,000 ticks), plant included.
 
-Prints the wall time and real-time factor of the whole closed loop (median of N runs), and
+Prints the wall time as a multiple of the calib yardstick (:mod:`calib`, measured in the
+same process before and after) and the real-time factor of the whole closed loop (median
+of N runs), and
 the split between controller and plant, beside the paper's 0.701 s MATLAB figure for its
 controller alone. Usage: ``python benchmarks/bench_spiral.py [--runs 5] [--set k=v ...]``.
 """
@@ -10,6 +12,8 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
+
+from calib import Yardstick
 
 from hil_bridge import assembly, config
 from hil_bridge.commands import reproduce
@@ -26,6 +30,7 @@ def main() -> None:
     ap.add_argument("--set", dest="overrides", action="append", default=[])
     args = ap.parse_args()
     scn = config.load("spiral").with_overrides(["output.figures=false", *args.overrides])
+    yard = Yardstick()
     walls = []
     result = None
     for _ in range(args.runs):
@@ -38,9 +43,12 @@ def main() -> None:
         f"scenario: spiral, {scn.controller}, firmware={scn.firmware}, "
         f"actuators={scn.actuators}, {result.summary.as_dict()['ticks']} ticks, {duration:g} s"
     )
+    yard.finish()
+    print(yard.line())
     print(
-        f"closed loop (plant included): median {wall:.3f} s of {args.runs} runs "
-        f"(min {min(walls):.3f}, max {max(walls):.3f}); real-time factor {duration / wall:.0f}x"
+        f"closed loop (plant included): {yard.multiple(wall)}, median of {args.runs} runs "
+        f"(min {min(walls):.3f} s, max {max(walls):.3f} s); real-time factor "
+        f"{duration / wall:.0f}x on this machine"
     )
     print(
         f"paper, controller alone (MATLAB): {PAPER_CONTROLLER_S:.3f} s; "
@@ -52,7 +60,7 @@ def main() -> None:
         assembly.make_controller_params(scn).kind, inputs, repeats=args.runs
     )
     print(
-        f"  controller alone (float golden model, recorded inputs): {ctl:.3f} s "
+        f"  controller alone (float golden model, recorded inputs): {yard.multiple(ctl)} "
         f"({1e6 * ctl / len(inputs):.1f} µs/tick)"
     )
     plant = Plant(
@@ -67,7 +75,7 @@ def main() -> None:
     plant_s = time.perf_counter() - t0
     print(
         f"  plant alone ({20_000 // scn.plant.substep_us} RK4 substeps a tick): "
-        f"{plant_s:.3f} s ({1e6 * plant_s / len(inputs):.1f} µs/tick)"
+        f"{yard.multiple(plant_s)} ({1e6 * plant_s / len(inputs):.1f} µs/tick)"
     )
     print(f"  rest (planner, sensors, recording): {max(0.0, wall - ctl - plant_s):.3f} s")
 

@@ -278,10 +278,12 @@ def run(
             stack.enter_context(rec)
         end = (n_ticks - 1) * CONTROL_PERIOD_US + stm32_phase + 1
         fil.sched.run_until(end)
-        if writer is not None and fil.reports:
-            # let the last tick's frames finish on the bus before they are drained
+        if fil.reports:
+            # let the last tick's frames finish on the bus, recorded or not: the summary's
+            # link and deadline figures must not depend on whether the run is recorded
             fil.sched.run_until(end + CONTROL_PERIOD_US - stm32_phase - 1)
-            record_end(fil, writer, candump, len(fil.reports) - 1)
+            if writer is not None:
+                record_end(fil, writer, candump, len(fil.reports) - 1)
     wall = time.perf_counter() - wall0
     summary = summarize(scn, ts, "lockstep")
     summary.timing = timing_section(fil)
