@@ -53,7 +53,7 @@ def main() -> None:
     ap.add_argument("--set", dest="overrides", action="append", default=[])
     args = ap.parse_args()
     scn = config.load("spiral").with_overrides(["output.figures=false", *args.overrides])
-    duration = scn.duration_s
+    duration = config.run_duration_s(scn)
     record = not args.no_record
     yard = Yardstick()
     walls = [_run(scn, record) for _ in range(args.runs)]
