@@ -184,4 +184,26 @@ def format_timing(summary: RunSummary) -> str:
     )
     d = t.deadline
     lines.append(f"  PWM deadline misses {d.pwm_deadline_misses} of {d.ticks_checked} ticks")
+    if summary.realtime is not None:
+        lines.extend(_realtime_lines(summary.realtime["timing"]))
     return "\n".join(lines)
+
+
+def _realtime_lines(rt: dict[str, Any]) -> list[str]:
+    """Wall-clock pacing of a real-time run: phase, lateness, missed periods, compute."""
+    lines = [
+        f"  real time: firmware phase {rt['stm32_phase_us']} µs ({rt['stm32_phase']}; world "
+        f"tick p99 {rt['world_tick_p99_first_s_us']} µs over the first second); missed "
+        f"periods {rt['missed_periods']} (counted as deadline violations)"
+    ]
+    for side in ("world", "stm32"):
+        j = rt.get(side)
+        if j is None:
+            continue
+        c = j["compute_us"]
+        lines.append(
+            f"  {side:<5} tick lateness p50/p99/max {j['lateness_p50_us']}/"
+            f"{j['lateness_p99_us']}/{j['lateness_max_us']} µs, missed {j['missed_periods']}; "
+            f"compute p50/p99 {c['p50']:.0f}/{c['p99']:.0f} µs"
+        )
+    return lines

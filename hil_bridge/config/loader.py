@@ -256,8 +256,8 @@ def check_rules(cfg: Config, where: str = "") -> None:
             raise ScenarioError(
                 p.key,
                 flat[p.key],
-                f"{p.default!r} with mode = {cfg.mode!r} (this fault or traffic model is "
-                f"{' and '.join(p.modes)} only: use mode = {p.modes[0]!r})",
+                f"{p.default!r} with mode = {cfg.mode!r} (this key is modelled in "
+                f"{' and '.join(p.modes)} mode only: use mode = {p.modes[0]!r})",
                 where,
             )
 

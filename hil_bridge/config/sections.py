@@ -323,6 +323,21 @@ class LinkConfig:
 
 
 @dataclass(frozen=True, slots=True)
+class RealtimeConfig:
+    """How the real-time mode paces the firmware against the world."""
+
+    stm32_phase: str = param(
+        str,
+        "auto",
+        "the firmware's tick offset after the world's: auto = measured before the run (the "
+        "world's tick p99 on a scratch copy of the rig, plus a margin), so the fix and "
+        "sensor frames of t_k have arrived; fixed = link.stm32_phase_us",
+        choices=("auto", "fixed"),
+        modes=("realtime",),
+    )
+
+
+@dataclass(frozen=True, slots=True)
 class TimingConfig:
     """Which timing checks fail the run."""
 
@@ -466,6 +481,7 @@ class Config:
         choices=MODES,
     )
     link: LinkConfig = section(LinkConfig)
+    realtime: RealtimeConfig = section(RealtimeConfig)
     timing: TimingConfig = section(TimingConfig)
     faults: FaultsConfig = section(FaultsConfig)
     gcs: GcsConfig = section(GcsConfig)

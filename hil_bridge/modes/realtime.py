@@ -42,6 +42,7 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -141,6 +142,8 @@ def _run_processes(
         hub_port = hub.port if hub is not None else None
         sup.send(WORLD, ("config", {"hub_port": hub_port}))
         info = sup.wait_for("ready", [WORLD], READY_TIMEOUT_S)[WORLD]
+        phase_us = cfg.link.stm32_phase_us  # until the world's tick has been measured
+        measured: dict[str, int] = {}
         if plan.firmware_process:
             assert hub_port is not None
             sup.send(FIRMWARE, ("config", {"slave_path": info["slave_path"], "hub_port": hub_port}))
@@ -150,10 +153,18 @@ def _run_processes(
         go = {"t0_ns": t0, "n_ticks": n_ticks, "spin_us": spin_us}
         sup.send(WORLD, ("go", {**go, "release_slave": plan.firmware_process}))
         if plan.firmware_process:
-            sup.send(FIRMWARE, ("go", go))
+            sup.send(FIRMWARE, ("go", {**go, "phase_us": phase_us}))
+
+        def on_message(process: str, kind: str, payload: Any) -> None:
+            if process == WORLD and kind == "measured":
+                measured.update(payload)
+                new = choose_phase_us(cfg, payload["tick_p99_us"])
+                if plan.firmware_process and new != phase_us:
+                    sup.send(FIRMWARE, ("phase", new))
+
         on_progress = None if progress is None else (lambda k: progress(k, n_ticks))
         timeout = n_ticks * CONTROL_PERIOD_US * 1e-6 + START_MARGIN_NS * 1e-9 + END_MARGIN_S
-        reports = sup.wait_for("done", names, timeout, on_progress)
+        reports = sup.wait_for("done", names, timeout, on_progress, on_message)
         wall = (time.monotonic_ns() - t0) * 1e-9
         sup.close_all()
         frames = hub.drain_log() if hub is not None else []
@@ -165,7 +176,27 @@ def _run_processes(
         hub_stats,
         wall,
         can_budget_bits(cfg.link.can.bitrate),
+        measured.get("tick_p99_us"),
     )
+
+
+PHASE_MARGIN_US = 1_000  # [µs] past the world's p99 tick: the hub's relay and the pty
+PHASE_MAX_US = 15_000  # [µs] the firmware's tick must still finish before t_k + 20 ms
+
+
+def choose_phase_us(cfg: Config, world_tick_p99_us: int) -> int:
+    """The firmware's tick offset after the world's [µs].
+
+    ``realtime.stm32_phase = "auto"``: the world's tick p99 over the run's first second
+    plus a margin, rounded up to 100 µs, so the firmware finds the fix and the sensor
+    frames of t_k (the firmware switches to it from its next tick); never less than
+    ``link.stm32_phase_us``, never more than 15 ms. ``"fixed"``: ``link.stm32_phase_us``
+    throughout.
+    """
+    if cfg.realtime.stm32_phase == "fixed":
+        return cfg.link.stm32_phase_us
+    want = -(-(world_tick_p99_us + PHASE_MARGIN_US) // 100) * 100
+    return min(PHASE_MAX_US, max(cfg.link.stm32_phase_us, want))
 
 
 # --- recording ------------------------------------------------------------------------------
@@ -221,7 +252,7 @@ def _record(scn: Config, out_dir: Path, ts: TimeSeries, c: Collected) -> list[Pa
     budget_b = uart_budget_bytes(scn.link.uart.baud)
     can_budget = can_budget_bits(scn.link.can.bitrate)
     col = ts.index
-    phase = scn.link.stm32_phase_us
+    phase = c.final_phase_us(scn.link.stm32_phase_us)
     frames = _frames_by_tick(c.hub_frames, n, phase)
     pwm_late = _pwm_after_tick(w.pwm_arrival_us, w.rows)
     limits = None if fw is None else Freshness(fw.stale_limits_us, fw.failsafe_limits_us)

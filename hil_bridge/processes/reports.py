@@ -51,6 +51,7 @@ class FirmwareReport:
     can_port: dict[str, int]
     io_ticks: list[dict[str, object]]  # per tick: what crossed the HAL (TickIo.to_json)
     mavlink_frames: list[tuple[int, bytes]]  # accepted frames: (receive time [µs], bytes)
+    phase_changes: list[tuple[int, int]]  # (first tick, phase [µs]) the coordinator sent
 
 
 @dataclass

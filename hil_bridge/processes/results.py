@@ -43,6 +43,12 @@ class Collected:
     hub_stats: dict[str, Any] | None
     wall_s: float
     can_budget_bits: int  # [bit] per 0.02 s tick at the scenario's bit rate
+    world_tick_p99_us: int | None  # [µs] the world's tick p99 over the run's first second
+
+    def final_phase_us(self, initial_us: int) -> int:
+        """The firmware's phase after the run's last change [µs]."""
+        changes = self.firmware.phase_changes if self.firmware is not None else []
+        return changes[-1][1] if changes else initial_us
 
 
 def merge(c: Collected, n_ticks: int) -> TimeSeries:
@@ -163,7 +169,10 @@ def timing_section(
         },
         "start_margin_ms": start_margin_ns / 1e6,
         "spin_us": spin_us,
-        "stm32_phase_us": cfg.link.stm32_phase_us,
+        "stm32_phase": cfg.realtime.stm32_phase,
+        "stm32_phase_us": c.final_phase_us(cfg.link.stm32_phase_us),
+        "stm32_phase_changes": [list(x) for x in fw.phase_changes] if fw is not None else [],
+        "world_tick_p99_first_s_us": c.world_tick_p99_us,
         "world": {
             **world_jit.as_dict(),
             "compute_us": spread(w.compute_us[:n]),

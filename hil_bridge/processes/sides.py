@@ -7,6 +7,7 @@ device, a socketcand client or SocketCAN) and runs its ticks on the wall-clock p
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import time
 from collections.abc import Callable
 from dataclasses import asdict
@@ -45,11 +46,27 @@ from hil_bridge.timeseries import TimeSeries, write_world_row
 PROGRESS_STEPS = 100  # progress reports per run: one per percent (a display's 25 % lands)
 
 
+MEASURE_TICKS = 50  # world ticks measured before the firmware's phase is chosen (1 s)
+
+
 def stop_requested(conn: Connection) -> bool:
+    """Whether the coordinator asked this process to stop (other words are not for it)."""
     while conn.poll():
         if conn.recv()[0] == "stop":
             return True
     return False
+
+
+def poll_coordinator(conn: Connection) -> tuple[bool, int | None]:
+    """(stop asked, the newest firmware phase [µs] sent, if any) from the coordinator."""
+    stop, phase = False, None
+    while conn.poll():
+        msg = conn.recv()
+        if msg[0] == "stop":
+            stop = True
+        elif msg[0] == "phase":
+            phase = int(msg[1])
+    return stop, phase
 
 
 class FirmwareSide:
@@ -76,6 +93,7 @@ class FirmwareSide:
         # the same firmware configuration as every other mode
         self.app = assembly.build_firmware(scn, hal)
         self.io_ticks: list[dict[str, object]] = []
+        self.phase_changes: list[tuple[int, int]] = []  # (first tick, phase [µs])
         self.mavlink_frames: list[tuple[int, bytes]] = []  # (receive time [µs], frame)
         self.app.rx.add_listener(
             lambda r: self.mavlink_frames.append((self.tick_clock.micros(), bytes(r.frame)))
@@ -85,18 +103,22 @@ class FirmwareSide:
         return {}
 
     def run(
-        self, conn: Connection, *, t0_ns: int, n_ticks: int, spin_us: int
+        self, conn: Connection, *, t0_ns: int, n_ticks: int, spin_us: int, phase_us: int
     ) -> FirmwareReport | None:
         self.clock.start(t0_ns)
-        phase_ns = self.scn.link.stm32_phase_us * 1000
+        phase_ns = phase_us * 1000
         pacer = TickPacer(PacerParams(t0_ns, phase_ns, spin_ns=spin_us * 1000), n_ticks)
         rows = np.full((n_ticks, len(FW_COLUMNS)), np.nan)
         compute = np.zeros(n_ticks)
         cpu = np.zeros(n_ticks)
         for k in range(n_ticks):
-            pacer.wait(k)
-            if stop_requested(conn):
+            stop, new_phase = poll_coordinator(conn)
+            if stop:
                 return None
+            if new_phase is not None:  # from this tick on (a later phase never skips one)
+                pacer.params = dataclasses.replace(pacer.params, phase_ns=new_phase * 1000)
+                self.phase_changes.append((k, new_phase))
+            pacer.wait(k)
             a, a_cpu = time.perf_counter_ns(), time.thread_time_ns()
             io = self.io
             io.t_us = self.tick_clock.latch()
@@ -128,6 +150,7 @@ class FirmwareSide:
             can_port=port_counts(self.can),
             io_ticks=self.io_ticks,
             mavlink_frames=self.mavlink_frames,
+            phase_changes=self.phase_changes,
         )
 
     def close(self) -> None:
@@ -235,6 +258,8 @@ class WorldSide:
             self._fill_row(ts, k, t_k, s, tau_act)
             cpu[k] = (time.thread_time_ns() - a_cpu) * 1e-3
             compute[k] = (time.perf_counter_ns() - a) * 1e-3
+            if k + 1 == MEASURE_TICKS:  # the firmware's phase follows what this tick costs
+                conn.send(("measured", {"tick_p99_us": int(np.percentile(compute[: k + 1], 99))}))
             if (k + 1) * PROGRESS_STEPS // n_ticks != k * PROGRESS_STEPS // n_ticks:
                 conn.send(("progress", k + 1))
         st = node.stats

@@ -65,8 +65,13 @@ class Supervisor:
         names: list[str],
         timeout_s: float,
         on_progress: Callable[[int], None] | None = None,
+        on_message: Callable[[str, str, Any], None] | None = None,
     ) -> dict[str, Any]:
-        """Wait until every process in ``names`` has sent ``kind``; fail on any death."""
+        """Wait until every process in ``names`` has sent ``kind``; fail on any death.
+
+        Other words go to ``on_message(process, kind, payload)`` (e.g. the world's measured
+        tick time, which the coordinator turns into the firmware's phase).
+        """
         got: dict[str, Any] = {}
         deadline = time.monotonic() + timeout_s
         while len(got) < len(names):
@@ -100,6 +105,8 @@ class Supervisor:
                 elif msg[0] == kind and c.name in names:
                     got[c.name] = msg[1]
                     c.finished = kind == "done"
+                elif on_message is not None and msg[0] != "progress":
+                    on_message(c.name, msg[0], msg[1])
         return got
 
     def _drain_errors(self, c: _Child) -> None:
