@@ -10,13 +10,16 @@ time or does I/O of its own.
 
 Seeds: stream ``seed·8 + n`` for the n-th random process (1 model uncertainty, 2
 Gauss–Markov, 3–5 sensors, 6 UART jitter, 7 CAN faults), so adding one never shifts another.
+The i-th scheduled fault (:mod:`hil_bridge.faults`) draws from ``default_rng([seed, 16 + i])``.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from pathlib import Path
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -25,18 +28,31 @@ from firmware_py.jetson.planner import Planner
 from firmware_py.reference.params import ControllerKind, ControllerParams, NominalModel
 from firmware_py.stm32.app import AppConfig, FirmwareApp
 from firmware_py.stm32.binding import FixedControlLaw
+from firmware_py.stm32.c_law import CControlChain, CControlLaw
 from firmware_py.stm32.chain import FixedControlChain
-from firmware_py.stm32.hal import CanPort, Clock, Hal, SerialPort
+from firmware_py.stm32.hal import CanPort, Clock, Hal, NvStorage, SerialPort
 from firmware_py.tick import FloatFirmware, TickFirmware
 from hil_bridge import config
 from hil_bridge.config import Config
 from hil_bridge.plant_node import PlantNode
 from hil_bridge.ports.gcs import GcsEndpoint
-from protocols.mavlink_codec import DEFAULT_SIGNING_KEY, SigningConfig
+from hil_bridge.ports.nvstorage import FileNvStorage, MemoryNvStorage, StoredSigningTime
+from protocols.mavlink_codec import DEFAULT_INITIAL_TIMESTAMP, DEFAULT_SIGNING_KEY, SigningConfig
+from protocols.secoc import PwmVerifier
+from protocols.signing_time import parse_start
 from sim_plant.disturbances import ConstantCurrent, Disturbance, Eq48Disturbance, GaussMarkov, Sum
 from sim_plant.params import PlantParams
 from sim_plant.plant import Plant
-from sim_plant.sensors import DepthSensor, Imu, PositionFix, SensorParams
+from sim_plant.sensors import (
+    DepthReading,
+    DepthSensor,
+    Imu,
+    ImuReading,
+    PositionFix,
+    PositionReading,
+    Sensor,
+    SensorParams,
+)
 
 # --- the planner and the plant ---------------------------------------------------------------
 
@@ -101,9 +117,9 @@ def make_plant(cfg: Config, planner: Planner) -> Plant:
 class Sensors:
     """The robot's three sensors (the in-process loop holds their last readings)."""
 
-    position: PositionFix
-    depth: DepthSensor
-    imu: Imu
+    position: Sensor[PositionReading]
+    depth: Sensor[DepthReading]
+    imu: Sensor[ImuReading]
     last: dict[str, Any] = field(default_factory=dict)
 
 
@@ -146,9 +162,18 @@ def _fixed_law(cfg: Config) -> TickFirmware:
     return FixedControlLaw(make_controller_params(cfg))
 
 
+def _c_law(cfg: Config) -> TickFirmware:
+    """The C firmware's law (firmware_c/, built natively on first use), bit-exact with
+    ``fixed``: alone, or the whole chain (actuators = "full")."""
+    if cfg.actuators == "full":
+        return CControlChain(make_controller_params(cfg))
+    return CControlLaw(make_controller_params(cfg))
+
+
 CONTROL_LAWS: dict[str, Callable[[Config], TickFirmware]] = {
     "float": _float_law,
     "fixed": _fixed_law,
+    "c": _c_law,
 }
 
 
@@ -157,12 +182,37 @@ def make_control_law(cfg: Config) -> TickFirmware:
     return CONTROL_LAWS[cfg.firmware](cfg)
 
 
+def session_start(cfg: Config) -> int:
+    """What the nodes' real-time clocks read at t = 0 [10 µs since 2015-01-01]: the
+    scenario's ``clock.start`` (checked by the config), 2024-01-01 when it gives none."""
+    return parse_start(cfg.clock.start) if cfg.clock.start else DEFAULT_INITIAL_TIMESTAMP
+
+
+def make_storage(cfg: Config, node: str) -> NvStorage:
+    """Node ``node``'s persistent storage: a file in ``clock.state_dir``, or fresh memory."""
+    if cfg.clock.state_dir:
+        return FileNvStorage(Path(cfg.clock.state_dir), node)
+    return MemoryNvStorage()
+
+
 def signing_config(cfg: Config) -> SigningConfig | None:
     """The link's MAVLink signing configuration (None when signing is off)."""
     if not cfg.link.signing:
         return None
     key = cfg.link.signing_key  # 64 hex digits or '' (checked by the config)
-    return SigningConfig(key=bytes.fromhex(key) if key else DEFAULT_SIGNING_KEY)
+    return SigningConfig(
+        key=bytes.fromhex(key) if key else DEFAULT_SIGNING_KEY,
+        initial_timestamp=session_start(cfg),
+    )
+
+
+def make_pwm_verifier(cfg: Config, store: StoredSigningTime) -> PwmVerifier:
+    """The actuator node's check of the STM32's authenticated commands: its clock is its RTC
+    (the session's time), never behind the signing time in its storage."""
+    expected = [f"PWM_CMD_{k}" for k in range(5)]
+    if cfg.actuators == "ideal":
+        expected.append("TAU_ACHIEVED")
+    return PwmVerifier(store.boot_clock(session_start(cfg)), expected)
 
 
 def app_config(cfg: Config) -> AppConfig:
@@ -171,11 +221,15 @@ def app_config(cfg: Config) -> AppConfig:
         telemetry_profile=cfg.link.telemetry,
         signing=signing_config(cfg),
         send_tau_frame=cfg.actuators == "ideal",
+        session_start=session_start(cfg),
     )
 
 
 def build_firmware(cfg: Config, hal: Hal) -> FirmwareApp:
-    """The STM32 firmware app on ``hal``; a fresh control law each time it starts TRACKING."""
+    """The STM32 firmware app on ``hal``; a fresh control law each time it starts TRACKING.
+    A HAL without persistent storage gets the STM32's (:func:`make_storage`)."""
+    if hal.nv is None:
+        hal.nv = make_storage(cfg, "stm32")
     return FirmwareApp(hal, lambda: make_control_law(cfg), app_config(cfg))
 
 
@@ -192,6 +246,8 @@ class WorldPorts:
     imu_can: CanPort
     depth_can: CanPort
     gcs: GcsEndpoint | None = None  # the ground-station endpoint, if any
+    jetson_clock: Clock | None = None  # the Jetson's own clock (None: ``clock``)
+    jetson_nv: NvStorage | None = None  # the Jetson's persistent storage (kept over restarts)
 
 
 @dataclass(frozen=True, slots=True)
@@ -204,24 +260,59 @@ class World:
     nominal: NominalModel  # the controller's nominal model (for the true lumped disturbance)
 
 
+class WorldFaults(Protocol):
+    """The faults of a run on the world's side (:class:`hil_bridge.faults.runtime.
+    FaultRuntime`): they wrap the ports and sensors, then attach to the assembled world."""
+
+    def wrap_ports(self, ports: WorldPorts) -> WorldPorts:
+        """The ports behind the fault wrappers."""
+        ...
+
+    def wrap_sensors(self, sensors: Sensors) -> Sensors:
+        """The sensors behind the fault wrappers."""
+        ...
+
+    def attach(self, world: World) -> None:
+        """Install the faults on the assembled world."""
+        ...
+
+
 def make_gcs(cfg: Config) -> GcsEndpoint | None:
     """The ground-station endpoint of ``gcs.url`` (loopback only), or None."""
     return GcsEndpoint(cfg.gcs.url) if cfg.gcs.url else None
 
 
-def build_world(cfg: Config, ports: WorldPorts) -> World:
-    """Planner, Jetson node, plant and its sensor and actuator nodes on ``ports``."""
-    planner = make_planner(cfg)
+def make_jetson(
+    cfg: Config, planner: Planner, ports: WorldPorts, *, clock_reset: bool = False
+) -> JetsonNode:
+    """The Jetson's link node on ``ports`` (a fresh one boots after a crash, on the same
+    storage; ``clock_reset``: its real-time clock lost the time and reads 2015-01-01)."""
     gcs = ports.gcs
-    jetson = JetsonNode(
+    return JetsonNode(
         planner,
-        ports.clock,
+        ports.jetson_clock if ports.jetson_clock is not None else ports.clock,
         ports.jetson_uart,
         signing_config(cfg),
         gcs_out=gcs.forward if gcs is not None else None,
         gcs_in=gcs.poll if gcs is not None else None,
+        nv=ports.jetson_nv,
+        clock_reset=clock_reset,
     )
+
+
+def build_world(cfg: Config, ports: WorldPorts, faults: WorldFaults | None = None) -> World:
+    """Planner, Jetson node, plant and its sensor and actuator nodes on ``ports``; with
+    ``faults``, the ports and sensors go behind its wrappers and it attaches to the world."""
+    if ports.jetson_nv is None:
+        ports = dataclasses.replace(ports, jetson_nv=make_storage(cfg, "jetson"))
+    if faults is not None:
+        ports = faults.wrap_ports(ports)
+    planner = make_planner(cfg)
+    jetson = make_jetson(cfg, planner, ports)
     sensors = make_sensors(cfg)
+    if faults is not None:
+        sensors = faults.wrap_sensors(sensors)
+    act_store = StoredSigningTime(make_storage(cfg, "act"))
     node = PlantNode(
         make_plant(cfg, planner),
         imu=sensors.imu,
@@ -232,5 +323,10 @@ def build_world(cfg: Config, ports: WorldPorts) -> World:
         depth_port=ports.depth_can,
         ideal_actuators=cfg.actuators == "ideal",
         on_fix=jetson.set_fix,
+        pwm_verifier=make_pwm_verifier(cfg, act_store),
+        signing_store=act_store,
     )
-    return World(planner, jetson, node, make_controller_params(cfg).model)
+    world = World(planner, jetson, node, make_controller_params(cfg).model)
+    if faults is not None:
+        faults.attach(world)
+    return world

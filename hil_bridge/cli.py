@@ -59,6 +59,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "hil_bridge.commands.vectors",
         "export fixed-point golden vectors of a scenario",
     ),
+    "campaign": ("hil_bridge.commands.campaign", "run a parameter sweep of many runs on Dask"),
+    "faults": ("hil_bridge.commands.faults", "list the fault catalogue; run its fault matrix"),
 }
 
 # The other packages' error bases, by module: input errors (exit 2) when raised. They are
@@ -102,6 +104,10 @@ def _sigterm_raises() -> Iterator[None]:
         installed = signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
         if installed:
             signal.signal(signal.SIGTERM, _raise_terminated)
+        if signal.getsignal(signal.SIGINT) is signal.SIG_DFL:
+            # a parent left Ctrl-C at its default action (death by signal, no message):
+            # Python's own handler turns it into KeyboardInterrupt, which ends in one line
+            signal.signal(signal.SIGINT, signal.default_int_handler)
     except ValueError:  # not the main thread: signals cannot be handled here
         installed = False
     try:
@@ -217,6 +223,14 @@ def parse(argv: Sequence[str]) -> argparse.Namespace:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the console script; returns the process exit status."""
     args_in = list(sys.argv[1:] if argv is None else argv)
+    try:
+        return _main(args_in)
+    except KeyboardInterrupt:  # Ctrl-C on the way out of a command (its own handler done)
+        command = command_name(args_in)
+        return _fail(f"{PROG} {command}" if command else PROG, "interrupted", EXIT_SIGINT)
+
+
+def _main(args_in: list[str]) -> int:
     command = command_name(args_in)
     label = f"{PROG} {command}" if command else PROG
     try:

@@ -24,6 +24,10 @@ class LinkError(BridgeError):
     """A link (serial port, CAN bus) could not be opened or failed."""
 
 
+class StateError(BridgeError, ValueError):
+    """A node's persistent-storage file (``--state DIR``) cannot be read or written."""
+
+
 class RecordingError(BridgeError):
     """An MCAP recording cannot be written, read or replayed."""
 
@@ -91,3 +95,7 @@ class RunInterrupted(RecordingInterrupted):
 
 class RunAborted(BridgeError, RuntimeError):  # noqa: N818  # a planned stop, not a fault
     """The run was stopped on purpose mid-way (``faults.stop_after_s``, crash rehearsal)."""
+
+
+class CampaignError(BridgeError):
+    """A campaign cannot go on: its results table, its output folder or its cluster."""

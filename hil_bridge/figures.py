@@ -95,6 +95,32 @@ def leso(s: Series, path: Path, title: str) -> Path:
     return _save(fig, path)
 
 
+def demand_capacity(runs: Mapping[str, Series], path: Path, title: str) -> Path:
+    """Demand against the actuator chain's capacity per axis, one column per run.
+
+    Each run's series (:func:`hil_bridge.full_chain.demand_series`): ``t_s`` and, for c in
+    u, w, r, ``tau_c`` (bounded command), ``tau_c_alloc`` (achieved), ``cap_c`` (capacity),
+    ``dist_c`` (−f(v_ref)/b: the force tracking the reference takes against the lumped
+    disturbance); magnitudes are drawn, as the capacity is one.
+    """
+    names = (("u", "|τu| [N]"), ("w", "|τw| [N]"), ("r", "|τr| [N·m]"))
+    fig, axes = plt.subplots(3, len(runs), figsize=(6 * len(runs), 8), sharex=True, squeeze=False)
+    for j, (label, s) in enumerate(runs.items()):
+        for i, (c, ylabel) in enumerate(names):
+            ax = axes[i][j]
+            t = s["t_s"]
+            ax.plot(t, np.abs(s[f"tau_{c}"]), lw=0.6, alpha=0.6, label="command (bounded)")
+            ax.plot(t, np.abs(s[f"tau_{c}_alloc"]), lw=0.9, label="achieved")
+            ax.plot(t, np.abs(s[f"dist_{c}"]), lw=0.9, ls=":", label="−f(v_ref)/b")
+            ax.plot(t, s[f"cap_{c}"], "k--", lw=0.9, label="capacity")
+            ax.set_ylabel(ylabel)
+            ax.grid(alpha=0.3)
+        axes[0][j].set_title(f"{title}: {label}")
+        axes[-1][j].set_xlabel("t [s]")
+    axes[0][0].legend(loc="upper right", fontsize=7)
+    return _save(fig, path)
+
+
 def td(s: Series, path: Path, title: str, dt_s: float) -> Path:
     """TD derivative estimates against the derivatives of u_d, r_d (Fig. 14)."""
     fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)

@@ -43,10 +43,14 @@ def _finite_or_none(obj: Any) -> Any:
     return obj
 
 
+def json_text(obj: Any) -> str:
+    """The text :func:`write_json` writes: sorted keys, finite numbers, a final newline."""
+    return json.dumps(_finite_or_none(obj), indent=2, sort_keys=True, default=_json_default) + "\n"
+
+
 def write_json(path: Path, obj: Any) -> Path:
     """Deterministic JSON (sorted keys, finite numbers) ending in a newline."""
-    text = json.dumps(_finite_or_none(obj), indent=2, sort_keys=True, default=_json_default)
-    path.write_text(text + "\n", encoding="utf-8")
+    path.write_text(json_text(obj), encoding="utf-8")
     return path
 
 

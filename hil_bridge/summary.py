@@ -2,7 +2,10 @@
 
 :class:`RunSummary` holds what every mode reports: the scenario's identity, the tracking
 metrics (Eq. 15 errors, τ saturation, TD and LESO tracking), the timing checks at 0.02 s,
-the link statistics, the firmware's state and the parameters. A mode with no links (the
+the link statistics, the firmware's state, one record per injected fault (``faults``:
+what it was, whether and how fast the firmware detected it, the state it left, and whether
+that is the documented reaction, :mod:`hil_bridge.faults.records`) and the parameters. A
+mode with no links (the
 in-process loop) reports ``timing``, ``links`` and ``firmware_state`` as null. Facts that
 only one mode has live in one sub-section named after it (``realtime``: wall-clock jitter,
 missed periods, compute times, the processes' transports), absent in the other modes.
@@ -24,6 +27,7 @@ import numpy as np
 from firmware_py.signals import CONTROL_PERIOD_S
 from hil_bridge import assembly, metrics
 from hil_bridge.config import Config
+from hil_bridge.faults.records import FaultRecord
 from hil_bridge.timeseries import TimeSeries
 from protocols import budget
 
@@ -170,6 +174,7 @@ class RunSummary:
     timing: Timing | None = None
     links: Links | None = None
     firmware_state: FirmwareState | None = None
+    faults: list[FaultRecord] = field(default_factory=list)  # one per injected fault
     allocation: dict[str, Any] | None = None  # the full actuator chain only
     realtime: dict[str, Any] | None = None  # the real-time mode only
 
@@ -261,6 +266,7 @@ def static_budget(cfg: Config) -> budget.BudgetReport:
             profile=cfg.link.telemetry,
             extra_can=extra,
             signing=cfg.link.signing,
+            can_rx_queue_frames=cfg.link.can.rx_fifo_frames,
         )
     )
 

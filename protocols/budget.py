@@ -18,7 +18,10 @@ signed where the signing policy signs.
 CAN: the nodes send independently, so phases cannot be relied on: the worst tick charges
 every frame ⌈20 ms / cycle⌉ times at its worst-case stuffed length
 (``can_frame_bits``); the average charges 20 ms / cycle. Frames are taken in arbitration
-order (lowest id first): those past the budget are the ones that do not fit.
+order (lowest id first): those past the budget are the ones that do not fit. Each receiving
+node drains its software receive queue once a tick: the frames its acceptance filter passes
+(its DBC receive list, and extra traffic on those ids) in the worst tick must fit the queue,
+or the schedule does not fit either.
 """
 
 from __future__ import annotations
@@ -303,6 +306,9 @@ class ExtraCanTraffic:
         can_frame_bits(self.dlc, self.extended)  # validates the DLC
 
 
+DEFAULT_RX_QUEUE_FRAMES = 16  # [frames] each CAN node's software receive queue
+
+
 @dataclass(frozen=True, slots=True)
 class LinkConfig:
     """What the budget is computed for."""
@@ -313,6 +319,7 @@ class LinkConfig:
     extra_can: tuple[ExtraCanTraffic, ...] = ()
     bits_per_byte: int = 10  # 8N1
     signing: bool = True  # sign the default set (13 B more a signed frame)
+    can_rx_queue_frames: int = DEFAULT_RX_QUEUE_FRAMES  # [frames] drained once a tick
 
 
 @dataclass(frozen=True, slots=True)
@@ -372,20 +379,36 @@ class CanLoad:
 
 
 @dataclass(frozen=True, slots=True)
+class RxQueueLoad:
+    """Frames one node's acceptance filter passes in the worst tick, against its queue."""
+
+    node: str
+    frames: int  # [frames] in the worst tick
+    queue_frames: int  # [frames] its software receive queue, drained once a tick
+    messages: tuple[str, ...]  # what passes its filter (DBC receive list, extra traffic)
+
+    @property
+    def fits(self) -> bool:
+        """The worst tick's frames fit the queue."""
+        return self.frames <= self.queue_frames
+
+
+@dataclass(frozen=True, slots=True)
 class CanBudget:
-    """Per-tick bus load of the CAN bus."""
+    """Per-tick bus load of the CAN bus, and each receiver's queue."""
 
     bitrate: int
     budget_bits: int  # [bit/tick]
     worst_tick_bits: int
     average_tick_bits: float
     rows: tuple[CanLoad, ...]  # arbitration order
-    not_fitting: tuple[str, ...]
+    not_fitting: tuple[str, ...]  # frames past the bit budget, then queues that overflow
+    queues: tuple[RxQueueLoad, ...] = ()  # one per receiving node, DBC node order
 
     @property
     def fits(self) -> bool:
-        """The worst tick fits the bus."""
-        return self.worst_tick_bits <= self.budget_bits
+        """The worst tick fits the bus and every receiver's queue."""
+        return self.worst_tick_bits <= self.budget_bits and all(q.fits for q in self.queues)
 
     @property
     def worst_load(self) -> float:
@@ -421,11 +444,17 @@ class BudgetReport:
             if not u.fits
         ]
         c = self.can
-        if not c.fits:
+        if c.worst_tick_bits > c.budget_bits:
+            late = [n for n in c.not_fitting if not n.endswith(_QUEUE_SUFFIX)]
             out.append(
                 f"CAN at {c.bitrate} bit/s: worst tick {c.worst_tick_bits} bit > "
-                f"{c.budget_bits} bit; not fitting: {', '.join(c.not_fitting)}"
+                f"{c.budget_bits} bit; not fitting: {', '.join(late)}"
             )
+        out += [
+            f"CAN {q.node} receive queue: {q.frames} frames in the worst tick > {q.queue_frames}"
+            for q in c.queues
+            if not q.fits
+        ]
         return out
 
     def raise_if_violated(self) -> None:
@@ -482,10 +511,40 @@ def uart_budget(
     )
 
 
+_QUEUE_SUFFIX = " receive queue"  # a not_fitting entry naming a node's overflowing queue
+
+
+def rx_queues(
+    extra: Sequence[ExtraCanTraffic] = (),
+    queue_frames: int = DEFAULT_RX_QUEUE_FRAMES,
+    db: CanDatabase | None = None,
+) -> tuple[RxQueueLoad, ...]:
+    """Each receiving node's worst tick: ⌈20 ms / cycle⌉ frames of every message its
+    acceptance filter passes (its DBC receive list, and ``extra`` traffic on those ids)."""
+    database = load_database() if db is None else db
+    nodes = sorted({r for m in database.messages for r in m.receivers})
+    out = []
+    for node in nodes:
+        mine = [m for m in database.messages if node in m.receivers]
+        ids = {m.frame_id for m in mine}
+        frames = sum(math.ceil(TICK_US / (m.cycle_time_ms * 1000) - 1e-12) for m in mine)
+        names = [m.name for m in mine]
+        for x in extra:
+            if not x.extended and x.arbitration_id in ids:
+                frames += math.ceil(x.rate_hz / TICKS_PER_SECOND - 1e-12)
+                names.append(x.name)
+        out.append(RxQueueLoad(node, frames, queue_frames, tuple(names)))
+    return tuple(out)
+
+
 def can_budget(
-    bitrate: int, extra: Sequence[ExtraCanTraffic] = (), db: CanDatabase | None = None
+    bitrate: int,
+    extra: Sequence[ExtraCanTraffic] = (),
+    db: CanDatabase | None = None,
+    rx_queue_frames: int = DEFAULT_RX_QUEUE_FRAMES,
 ) -> CanBudget:
-    """Worst-tick and average bus load of the DBC's frames plus ``extra`` traffic."""
+    """Worst-tick and average bus load of the DBC's frames plus ``extra`` traffic, and the
+    receivers' queues."""
     database = load_database() if db is None else db
     budget = can_budget_bits(bitrate)
     items: list[tuple[int, str, int, float, bool]] = [
@@ -504,6 +563,8 @@ def can_budget(
         acc += r.worst_tick_bits
         if acc > budget:
             late.append(r.name)
+    queues = rx_queues(extra, rx_queue_frames, database)
+    late += [f"{q.node}{_QUEUE_SUFFIX}" for q in queues if not q.fits]
     return CanBudget(
         bitrate,
         budget,
@@ -511,6 +572,7 @@ def can_budget(
         sum(r.average_bits for r in rows),
         tuple(rows),
         tuple(late),
+        queues,
     )
 
 
@@ -524,4 +586,10 @@ def budget_report(config: LinkConfig = DEFAULT_CONFIG) -> BudgetReport:
         uart_budget(entries, d, config.baud, config.bits_per_byte, config.signing)
         for d in (Direction.JETSON_TO_STM32, Direction.STM32_TO_JETSON)
     )
-    return BudgetReport(config, uart, can_budget(config.can_bitrate, config.extra_can))
+    return BudgetReport(
+        config,
+        uart,
+        can_budget(
+            config.can_bitrate, config.extra_can, rx_queue_frames=config.can_rx_queue_frames
+        ),
+    )

@@ -15,10 +15,22 @@ CRC-8 SAE J1850 (poly 0x1D, init 0xFF, xor-out 0xFF, not reflected) over the 16-
 ``E2EDataID`` of the message (DBC attribute; low byte first) then bytes 1..DLC−1. The 4-bit
 counter (bits 8..11) increments by one per frame sent on the id, wrapping 15 → 0.
 
-Receiver rules per id: wrong DLC, CRC mismatch → dropped. Counter equal to the last one
-→ stale, dropped. Counter jump (delta > 1) → accepted, counted, delta − 1 frames counted
-lost. The first frame after start accepts any counter. A raw value outside the DBC's
-[min, max] → dropped (cantools never checks ranges on decode).
+Receiver rules per id, in order: wrong DLC, CRC mismatch → dropped. A raw value outside
+the DBC's [min, max] → dropped (cantools never checks ranges on decode). Then the counter,
+against the last ACCEPTED frame of the id (a refused frame changes nothing, so it cannot
+get the genuine frame after it dropped): a frame must be new, not merely different —
+
+- counter equal to the last: the same bytes are a repeat (``stale_counter``), other bytes
+  a second sender on the id (``counter_conflict``, what an early-counter spoofer causes);
+- counter ahead by delta ≥ 1: accepted when the sender can have sent delta frames in the
+  time since, delta ≤ ⌊(Δt + cycle/2) / cycle⌋ + 1 (DBC cycle time; half a cycle of jitter,
+  one frame of slack), with delta − 1 frames counted lost; otherwise an old frame replayed
+  (its counter is behind the last: ``replayed``).
+
+A replay of a frame 1 to 13 frames old is always refused while its sender is alive; 14 old,
+within half a cycle of the genuine frame. A 4-bit counter cannot tell a replay 15 frames old
+from the next frame: the genuine frame that follows it then shows as a conflict. After a
+silence of 16 cycles any counter is accepted again (as the first frame after start is).
 """
 
 from __future__ import annotations
@@ -41,6 +53,9 @@ DBC_NAME = "tasr.dbc"  # package resource of protocols
 CRC_SIGNAL = "E2E_CRC"
 COUNTER_SIGNAL = "E2E_Counter"
 DATA_ID_ATTRIBUTE = "E2EDataID"
+AUTHENTICATOR_ATTRIBUTE = "SecOCAuthenticator"  # on an authenticated frame: its MAC's frame id
+SECOC_DATA_ID_ATTRIBUTE = "SecOCDataID"  # on an authenticator frame: the MAC's data id
+SECOC_KEY_ID_ATTRIBUTE = "SecOCKeyId"  # on an authenticator frame: the key's id
 COUNTER_MOD = 16  # 4-bit rolling counter
 MAX_STD_ID = 0x7FF  # 11-bit identifiers
 PWM_CHANNELS = 18  # pulse signals Pulse00..Pulse17 over the PWM_CMD_* frames
@@ -158,6 +173,9 @@ class MessageLayout:
     receivers: tuple[str, ...]
     signals: tuple[SignalLayout, ...]  # payload signals, DBC order, CRC and counter excluded
     comment: str
+    authenticator: int = 0  # id of the frame carrying this frame's MAC (0: not authenticated)
+    secoc_data_id: int = 0  # data id the MAC of an authenticator frame covers (0: none)
+    secoc_key_id: int = 0  # which key an authenticator frame's MAC uses
     # Derived once from the fields above (every frame packed or checked uses them):
     # payload signal names in DBC order, and the E2E CRC state after the data id.
     signal_names: tuple[str, ...] = field(init=False, repr=False, compare=False)
@@ -223,9 +241,11 @@ class MessageLayout:
         return self.pack(counter, [values[n] for n in self.signal_names])
 
 
-def _attr(msg: Any, name: str) -> int:
+def _attr(msg: Any, name: str, default: int | None = None) -> int:
     attrs = msg.dbc.attributes if msg.dbc is not None else {}
     if name not in attrs:
+        if default is not None:
+            return default
         raise DatabaseError(f"message {msg.name} has no {name} attribute in {DBC_NAME}")
     return int(attrs[name].value)
 
@@ -300,6 +320,9 @@ def _compile_message(msg: Any) -> MessageLayout:
         receivers=tuple(receivers),
         signals=signals,
         comment=msg.comment or "",
+        authenticator=_attr(msg, AUTHENTICATOR_ATTRIBUTE, 0),
+        secoc_data_id=_attr(msg, SECOC_DATA_ID_ATTRIBUTE, 0),
+        secoc_key_id=_attr(msg, SECOC_KEY_ID_ATTRIBUTE, 0),
     )
 
 
@@ -314,6 +337,12 @@ class CanDatabase:
         data_ids = [m.data_id for m in self.messages]
         if len(set(ids)) != len(ids) or len(set(data_ids)) != len(data_ids):
             raise DatabaseError(f"{DBC_NAME}: frame ids and E2E data ids must be unique")
+        for m in self.messages:
+            if m.authenticator and m.authenticator not in ids:
+                raise DatabaseError(
+                    f"{m.name}: SecOCAuthenticator 0x{m.authenticator:X} is not a frame of "
+                    f"{DBC_NAME}"
+                )
 
     @functools.cached_property
     def by_name(self) -> dict[str, MessageLayout]:
@@ -333,6 +362,11 @@ class CanDatabase:
             raise EncodeError(
                 f"CAN message {name!r} is not in {DBC_NAME}: allowed {sorted(self.by_name)}"
             ) from None
+
+    def authenticated_by(self, authenticator: str) -> tuple[MessageLayout, ...]:
+        """The frames whose MAC the frame ``authenticator`` carries, in frame-id order."""
+        fid = self.message(authenticator).frame_id
+        return tuple(m for m in self.messages if m.authenticator == fid)
 
     @functools.cached_property
     def pwm_messages(self) -> tuple[tuple[MessageLayout, tuple[int, ...]], ...]:
@@ -433,7 +467,9 @@ class CanRxCounters:
     frames_ok: int = 0
     wrong_dlc: int = 0
     crc_error: int = 0
-    stale_counter: int = 0  # counter repeated: dropped
+    stale_counter: int = 0  # counter and bytes repeated: dropped
+    counter_conflict: int = 0  # counter repeated with other bytes (two senders): dropped
+    replayed: int = 0  # counter further ahead than the time since allows (old): dropped
     counter_jumps: int = 0  # counter skipped ahead: accepted, counted
     lost_frames: int = 0  # sum of (delta − 1) over the jumps
     out_of_range: int = 0  # raw value outside the DBC [min, max]
@@ -441,7 +477,14 @@ class CanRxCounters:
     @property
     def dropped(self) -> int:
         """Frames dropped on this id."""
-        return self.wrong_dlc + self.crc_error + self.stale_counter + self.out_of_range
+        return (
+            self.wrong_dlc
+            + self.crc_error
+            + self.stale_counter
+            + self.counter_conflict
+            + self.replayed
+            + self.out_of_range
+        )
 
     def as_dict(self) -> dict[str, int]:
         """Counters by name (for recording)."""
@@ -451,6 +494,25 @@ class CanRxCounters:
 _RX_COUNTER_NAMES = tuple(f.name for f in fields(CanRxCounters))  # in field order
 
 CanListener = Callable[[DecodedCanFrame], None]  # called with each accepted frame
+# called with (counter kind, message name or "", timestamp [µs]) of each refused frame
+CanDropListener = Callable[[str, str, int], None]
+US_PER_MS = 1000  # [µs/ms]
+
+
+def receiving_messages(node: str, db: CanDatabase | None = None) -> tuple[str, ...]:
+    """The DBC messages ``node`` receives (its receive list), in frame-id order."""
+    database = load_database() if db is None else db
+    return tuple(m.name for m in database.messages if node in m.receivers)
+
+
+def acceptance_filters(
+    names: Iterable[str], db: CanDatabase | None = None
+) -> tuple[tuple[int, int], ...]:
+    """Exact-match acceptance filters ``(id, mask 0x7FF)`` for the messages ``names``, in
+    frame-id order: what a node configures in its CAN controller's filter banks."""
+    database = load_database() if db is None else db
+    ids = sorted({database.message(n).frame_id for n in names})
+    return tuple((fid, MAX_STD_ID) for fid in ids)
 
 
 class CanReceiver:
@@ -470,12 +532,15 @@ class CanReceiver:
         for n in names:
             self._db.message(n)  # raises with the allowed names
         self._accept = {self._db.by_name[n].frame_id: self._db.by_name[n] for n in names}
-        self._last: dict[int, int] = {}
+        # per id, the last accepted frame: (counter, arrival [µs], payload)
+        self._last: dict[int, tuple[int, int, bytes]] = {}
+        self._cycle_us = {fid: m.cycle_time_ms * US_PER_MS for fid, m in self._accept.items()}
         self._c: dict[int, CanRxCounters] = {fid: CanRxCounters() for fid in self._accept}
         self.unknown_id = 0
         self.filtered = 0
         self.last_drop = ""
         self._listeners: tuple[CanListener, ...] = ()
+        self._drop_listeners: tuple[CanDropListener, ...] = ()
 
     def add_listener(self, listener: CanListener) -> None:
         """Call ``listener(decoded)`` with every accepted frame, after the counters are
@@ -488,6 +553,17 @@ class CanReceiver:
         listeners = list(self._listeners)
         listeners.remove(listener)
         self._listeners = tuple(listeners)
+
+    def add_drop_listener(self, listener: CanDropListener) -> None:
+        """Call ``listener(kind, message name, timestamp_us)`` with every refused frame as
+        it is counted: the counter's name (``unknown_id`` and ``filtered`` included; the
+        name is "" for an unknown id)."""
+        self._drop_listeners = (*self._drop_listeners, listener)
+
+    def _refuse(self, kind: str, name: str, t_us: int, why: str) -> None:
+        self.last_drop = why
+        for listener in self._drop_listeners:
+            listener(kind, name, t_us)
 
     def counters(self, name: str) -> CanRxCounters:
         """A snapshot of the counters of message ``name``."""
@@ -509,50 +585,85 @@ class CanReceiver:
     def feed_raw(
         self, arbitration_id: int, data: bytes, timestamp_us: int = 0
     ) -> DecodedCanFrame | None:
-        """As :meth:`feed`, from the id and payload."""
+        """As :meth:`feed`, from the id, the payload and its arrival time [µs]."""
         layout = self._accept.get(arbitration_id)
         if layout is None:
             if arbitration_id in self._db.by_id:
                 self.filtered += 1
+                name = self._db.by_id[arbitration_id].name
+                if self._drop_listeners:
+                    self._refuse("filtered", name, timestamp_us, f"{name} not for this node")
             else:
                 self.unknown_id += 1
-                self.last_drop = f"id 0x{arbitration_id:X} not in {DBC_NAME}"
+                self._refuse(
+                    "unknown_id", "", timestamp_us, f"id 0x{arbitration_id:X} not in {DBC_NAME}"
+                )
             return None
         c = self._c[arbitration_id]
+        name = layout.name
         if len(data) != layout.dlc:
             c.wrong_dlc += 1
-            self.last_drop = f"{layout.name} DLC {len(data)}: {layout.dlc} expected"
+            self._refuse(
+                "wrong_dlc", name, timestamp_us, f"{name} DLC {len(data)}: {layout.dlc} expected"
+            )
             return None
         if _e2e_crc_body(layout.e2e_seed, data[1:]) != data[0]:
             c.crc_error += 1
-            self.last_drop = f"{layout.name} E2E CRC mismatch"
+            self._refuse("crc_error", name, timestamp_us, f"{name} E2E CRC mismatch")
             return None
+        raw = layout.unpack(data)
+        for sig, v in zip(layout.signals, raw, strict=True):
+            if not sig.raw_min <= v <= sig.raw_max:
+                c.out_of_range += 1
+                self._refuse(
+                    "out_of_range",
+                    name,
+                    timestamp_us,
+                    f"{name}.{sig.name} raw {v}: allowed [{sig.raw_min}, {sig.raw_max}]",
+                )
+                return None
         ctr = data[1] & 0x0F
         last = self._last.get(arbitration_id)
         lost = 0
         if last is not None:
-            delta = (ctr - last) % COUNTER_MOD
+            last_ctr, last_us, last_data = last
+            delta = (ctr - last_ctr) % COUNTER_MOD
             if delta == 0:
-                c.stale_counter += 1
-                self.last_drop = f"{layout.name} counter {ctr} repeated"
+                if bytes(data) == last_data:
+                    c.stale_counter += 1
+                    self._refuse("stale_counter", name, timestamp_us, f"{name} repeated")
+                else:
+                    c.counter_conflict += 1
+                    self._refuse(
+                        "counter_conflict",
+                        name,
+                        timestamp_us,
+                        f"{name} counter {ctr} again with other bytes: a second sender",
+                    )
+                return None
+            cycle = self._cycle_us[arbitration_id]
+            # frames the sender can have sent since the last one: half a cycle of jitter,
+            # one of slack (a late last frame)
+            can_have_sent = (timestamp_us - last_us + cycle // 2) // cycle + 1
+            if delta > can_have_sent:
+                c.replayed += 1
+                self._refuse(
+                    "replayed",
+                    name,
+                    timestamp_us,
+                    f"{name} counter {ctr} is {delta} ahead of {last_ctr} after "
+                    f"{timestamp_us - last_us} µs: an old frame",
+                )
                 return None
             if delta > 1:
                 lost = delta - 1
                 c.counter_jumps += 1
                 c.lost_frames += lost
-        self._last[arbitration_id] = ctr
-        raw = layout.unpack(data)
-        for sig, v in zip(layout.signals, raw, strict=True):
-            if not sig.raw_min <= v <= sig.raw_max:
-                c.out_of_range += 1
-                self.last_drop = (
-                    f"{layout.name}.{sig.name} raw {v}: allowed [{sig.raw_min}, {sig.raw_max}]"
-                )
-                return None
+        self._last[arbitration_id] = (ctr, timestamp_us, bytes(data))
         c.frames_ok += 1
         decoded = DecodedCanFrame(
             timestamp_us,
-            layout.name,
+            name,
             arbitration_id,
             ctr,
             dict(zip(layout.signal_names, raw, strict=True)),

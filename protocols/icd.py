@@ -18,21 +18,28 @@ from protocols.can_codec import (
     CRC8_POLY,
     CRC8_XOR_OUT,
     DBC_NAME,
+    acceptance_filters,
     load_database,
+    receiving_messages,
 )
 from protocols.mavlink_codec import (
     DEFAULT_INITIAL_TIMESTAMP,
     DEFAULT_SIGNED,
     JETSON_COMPONENT_ID,
+    JETSON_FUTURE_WINDOW,
     JETSON_SYSTEM_ID,
     LINK_MESSAGES,
+    NEW_STREAM_WINDOW,
     STM32_COMPONENT_ID,
+    STM32_FUTURE_WINDOW,
     STM32_SYSTEM_ID,
     Direction,
     MavlinkRxCounters,
 )
 from protocols.mavlink_messages import DEFAULT_LIMITS
-from protocols.timing import TICK_US
+from protocols.secoc import AUTH_FRAME, CANDIDATES, FRESHNESS_BITS, FV_WINDOW, MAC_BITS
+from protocols.signing_time import STORED_LEN
+from protocols.timing import TICK_US, can_frame_bits
 
 UART_BAUDS = (57_600, 115_200, 921_600)  # [bit/s] budget tables
 CAN_BITRATES = (125_000, 500_000, 1_000_000)  # [bit/s]
@@ -67,7 +74,11 @@ _COUNTER_TEXT = {
     "bad_flags": "incompat flags other than SIGNED (0x01)",
     "unsigned": "unsigned frame of a message that must be signed",
     "bad_signature": "signature does not verify with the key",
-    "replayed": "signing timestamp ≤ the stream's last one, or a new stream > 60 s old",
+    "replayed": "signed before this boot (an earlier session or a reset), not newer than "
+    "its stream's last, or a new stream > 60 s old",
+    "future": "signed further ahead of the receiver's clock than its future window",
+    "overlap": "an authentic frame started inside the frame accepted before it (counted, both "
+    "delivered)",
     "non_finite": "NaN or ±Inf in a checked float field",
     "out_of_range": "checked field outside its limits, enum or type_mask/frame rules",
     "wrong_target": "addressed to another system/component",
@@ -246,36 +257,62 @@ def _mavlink_section() -> list[str]:
             f"{_DIR_LABEL[d]}: " + ", ".join(sorted(DEFAULT_SIGNED[d]))
             for d in (Direction.JETSON_TO_STM32, Direction.STM32_TO_JETSON)
         )
-        + ". These change the receiver's state (reference, fix, arming/mode, the Jetson's view",
-        "  of a command). HEARTBEAT and telemetry change none (link liveness is judged from",
-        "  the signed reference stream), so they go unsigned and save 13 B each. A receiver",
-        "  with a key verifies every signed frame it gets, required or not.",
-        "- Key: 32 bytes, configurable (`SigningConfig.key`); the built-in key is a published",
+        + ". These change the receiver's state: reference, fix, arming/mode, the Jetson's",
+        "  liveness (the STM32 judges it by its HEARTBEAT), the Jetson's view of a command,",
+        "  and the STM32's HEARTBEAT carries the time a Jetson with a reset clock catches up",
+        "  with. Telemetry changes nothing and goes unsigned (13 B less each). A receiver with",
+        "  a key verifies every signed frame it gets, required or not.",
+        "- Key: 32 bytes, configurable (`link.signing_key`); the built-in key is a published",
         "  development key for deterministic runs and must be replaced on hardware.",
         "- Signature = first 6 bytes of SHA-256(key ‖ frame from the 0xFD magic through the",
         "  CRC ‖ link id ‖ 6-byte little-endian timestamp).",
-        "- Timestamp: 10 µs units since 2015-01-01T00:00:00Z, starting at the fixed value",
-        f"  {DEFAULT_INITIAL_TIMESTAMP} (2024-01-01) at t = 0 and advancing with simulated time:",
-        "  max(previous + 1, start + t_us / 10), so it strictly increases per (link, system,",
-        "  component) and runs repeat bit for bit.",
-        "- The receiver verifies the signature FIRST and only then compares and stores the",
-        "  stream's timestamp (pymavlink 2.4.50 stores it before verifying, so one forged frame",
-        "  with a far-future timestamp locks the genuine sender out). A new stream is accepted",
-        "  if its timestamp is at most 60 s behind the newest verified one.",
+        "",
+        "**Signing time** (the rules of mavlink.io's *Message signing*, Timestamp handling):",
+        "",
+        "- The timestamp is real time: 10 µs units since 2015-01-01T00:00:00Z, 48 bits. Each",
+        "  node's real-time clock reads the session's start at t = 0 (`clock.start`, an ISO",
+        f"  date; default 2024-01-01 = {DEFAULT_INITIAL_TIMESTAMP}; the wall clock in real-time",
+        "  mode) and runs with simulated time.",
+        "- Each node keeps its newest timestamp in persistent storage (a record of "
+        f"{STORED_LEN} B: 48-bit",
+        "  timestamp and its CRC-16; written every 10 s, at shutdown, and by the Jetson at boot)",
+        "  and boots from max(clock, stored + 1): resets and later runs never reuse a",
+        "  timestamp (`--state DIR` / `clock.state_dir`: a run starts from the storage another",
+        "  left, the next session of the same robot). A node whose clock is behind its storage",
+        "  (a clock reset) runs on from the stored value.",
+        "- Every outgoing signed frame gets max(previous + 1, clock); a verified incoming",
+        "  timestamp greater than the node's own is adopted.",
+        "- The receiver verifies the signature FIRST (pymavlink 2.4.50 stores the timestamp",
+        "  before verifying, so one forged far-future frame locks the genuine sender out), then",
+        "  refuses (`replayed`) a frame signed before its own boot (an earlier session, or",
+        "  before a reset: such a frame can never change the firmware's state), then (`future`)",
+        "  one signed more than the future window ahead of its clock: "
+        f"{STM32_FUTURE_WINDOW // 100} ms at the STM32",
+        "  (the nodes' clocks agree to well within it, and a frame accepted that far ahead",
+        "  holds the genuine stream off for less than the reference's 200 ms failsafe limit),",
+        f"  {JETSON_FUTURE_WINDOW // 100_000} s at the Jetson (after a reset of its clock it is "
+        "up to the storage's age behind,",
+        "  and must adopt the STM32's time), then per stream (link id, system, component) one",
+        "  not newer than the stream's last; a new stream is accepted at most "
+        f"{NEW_STREAM_WINDOW // 100_000} s behind",
+        "  the newest verified timestamp. Only then is the stream's timestamp stored.",
         "",
         "### Receiver behaviour and counters",
         "",
-        "The receiver is a streaming parser (`feed(bytes) -> frames`). It hunts for the 0xFD",
-        "magic, checks flags, id and length from the header, waits for the whole frame, checks",
-        "the CRC, then signing, sequence, decoding (pymavlink `parse_buffer`), target and field",
-        "values. After a failed candidate it resyncs one byte later, so valid frames inside or",
-        "right after a corrupted one still decode. A frame whose signature fails is resynced",
-        "one byte on too (its framing proves nothing); a replayed frame has its signature",
-        "block rescanned (a frame cut short borrows the next frame's first bytes). A corrupted",
-        "length byte can hold back the frames behind it until the claimed length (≤ 280 B,",
-        "24 ms at 115200) has arrived. Every dropped frame is counted under exactly one",
-        "kind; failed candidates inside a region already counted are not counted again.",
-        "MAVLink 1 frames are not part of the link (skipped bytes).",
+        "The receiver is a streaming parser (`feed(bytes, t_us) -> frames`). It hunts for the",
+        "0xFD magic, checks flags, id and length from the header, waits for the whole frame,",
+        "checks the CRC, then signing, sequence, decoding (pymavlink's layout), target and",
+        "field values. No frame hides another: a dropped frame is rescanned from its second",
+        "byte (a verified one from its signature block, its bytes before it being its own),",
+        "and after an accepted frame the receiver goes on at the first place inside it where a",
+        "signed frame may start (for a verified frame, inside its signature block only: a",
+        "frame cut short borrows the next frame's first bytes). So an unsigned header whose",
+        "CRC an attacker solved over the genuine frame's first bytes cannot swallow that frame",
+        "(on the Jetson → STM32 link it is refused as unsigned anyway). A corrupted length byte",
+        "can hold back the frames behind it until the claimed length (≤ 280 B, 24 ms at",
+        "115200) has arrived. Every dropped frame is counted under exactly one kind; failed",
+        "candidates inside a region already counted are not counted again. MAVLink 1 frames",
+        "are not part of the link (skipped bytes).",
         "",
     ]
     L += _table(
@@ -382,10 +419,75 @@ def _can_section() -> list[str]:
         f"- Bits 8..11: rolling counter, +1 per frame sent on the id, modulo {COUNTER_MOD}.",
         "- Receiver per id, in order: unknown id (not in the DBC) → `unknown_id`; known but not",
         "  in the node's acceptance list → ignored (`filtered`); DLC ≠ DBC → `wrong_dlc`; CRC",
-        "  mismatch → `crc_error`; counter = last → `stale_counter` (dropped); counter jump",
-        "  delta > 1 → accepted, `counter_jumps` += 1, `lost_frames` += delta − 1; a raw value",
-        "  outside the DBC [min, max] → `out_of_range` (dropped; cantools never checks ranges",
-        "  on decode). The first frame after start accepts any counter.",
+        "  mismatch → `crc_error`; a raw value outside the DBC [min, max] → `out_of_range`",
+        "  (cantools never checks ranges on decode). Then the counter, against the last",
+        "  ACCEPTED frame of the id (a refused frame changes nothing, so it cannot get the",
+        "  genuine frame after it dropped). A frame must be new, not merely different:",
+        "  counter = last with the same bytes → `stale_counter` (a repeat), with other bytes",
+        "  → `counter_conflict` (a second sender on the id: what an early-counter spoofer",
+        "  causes); counter ahead by delta ≥ 1 → accepted if the sender can have sent delta",
+        "  frames since, delta ≤ ⌊(Δt + cycle/2) / cycle⌋ + 1 (Δt since the last accepted frame,",
+        "  the DBC cycle time: half a cycle of jitter, one frame of slack), with",
+        "  `counter_jumps` += 1 and `lost_frames` += delta − 1 when delta > 1; otherwise an",
+        "  old frame replayed → `replayed`. A replay 1 to 13 frames old is refused whenever",
+        "  its sender is alive, 14 old within half a cycle of the genuine frame; 15 old carries",
+        "  the next counter, which a 4-bit counter cannot tell from the next frame: the genuine",
+        "  frame after it then shows as a conflict. The first frame after start, and any after",
+        "  16 silent cycles, accepts any counter. Every frame dropped is counted once.",
+        "- The STM32 reports `counter_conflict` and `replayed` as the check `counter` (subject",
+        "  the input or node of the message), `filtered` and `unknown_id` — frames its hardware",
+        "  filter should have kept out — as `filter`.",
+        "",
+        "### Receive path (STM32F4 bxCAN, as emulated)",
+        "",
+        "- 14 filter banks: a 16-bit bank holds four exact identifiers (list mode) or two",
+        "  id/mask pairs (mask mode) and feeds one of two hardware FIFOs. Each node sets its",
+        "  banks to its DBC receive list (the STM32: "
+        + ", ".join(f"0x{fid:03X}" for fid, _ in acceptance_filters(receiving_messages("STM32")))
+        + ", two",
+        "  banks); a frame no filter accepts never enters a FIFO and costs the node nothing, at",
+        "  any rate.",
+        "- Each hardware FIFO holds 3 frames (FIFO-locked: the fourth is lost, `hw_overruns`).",
+        "  The FIFO-pending interrupt moves each frame about 2 µs after its arrival into the",
+        "  node's software receive queue (`link.can.rx_fifo_frames`, 16), which the firmware",
+        "  drains once a tick; a frame finding it full is lost (`rx_overruns`). A FIFO so never",
+        "  holds more than one frame (the shortest frame takes "
+        f"{can_frame_bits(0)} µs at 1 Mbit/s); what the",
+        "  filter passes in a tick must fit the queue, and the budget checks that (§5).",
+        "",
+        "### Authenticated actuator commands (AUTOSAR SecOC style)",
+        "",
+        "The E2E CRC and counter catch errors, not senders: any node can send a PWM_CMD frame",
+        f"with a valid CRC. So each tick the STM32 follows its commands with `{AUTH_FRAME}`"
+        f" (0x{db.message(AUTH_FRAME).frame_id:03X}, last in",
+        "arbitration among them), which authenticates the frames whose DBC attribute",
+        "`SecOCAuthenticator` names it: "
+        + ", ".join(m.name for m in db.authenticated_by(AUTH_FRAME))
+        + " (the last in the",
+        "ideal-actuator rehearsal only).",
+        "",
+        f"- `Freshness` ({FRESHNESS_BITS} bits): the low bits of the freshness value FV, the "
+        "STM32's",
+        "  signing time (10 µs since 2015-01-01, persisted, so never reused across resets and",
+        f"  sessions; {FRESHNESS_BITS} bits = {(1 << FRESHNESS_BITS) // 100_000:.0f} s of range).",
+        f"- `Mac` ({MAC_BITS} bits): the first {MAC_BITS // 8} bytes (little-endian) of "
+        "HMAC-SHA256(key,",
+        f"  SecOCDataID 0x{db.message(AUTH_FRAME).secoc_data_id:04X} (2 B) ‖ FV (6 B) ‖ for each "
+        "authenticated frame of the tick in",
+        "  id order: its id (2 B) and its payload), all little-endian. Key: SecOCKeyId "
+        f"{db.message(AUTH_FRAME).secoc_key_id}, 32 bytes;",
+        '  the built-in one is a published development key (SHA-256 of "tasr-fil development',
+        '  CAN key") and must be replaced on hardware.',
+        "- The actuator node holds every command frame whose DLC, CRC and ranges are right",
+        f"  (the newest {CANDIDATES} of each id: the MAC decides, so a spoofer that takes the next",
+        "  counter cannot get the genuine frame refused) and applies the tick's set only when",
+        f"  `{AUTH_FRAME}` verifies: FV rebuilt from its {FRESHNESS_BITS} bits as the value "
+        "nearest the node's",
+        f"  clock, within ±{FV_WINDOW // 100} ms of it and newer than the last FV accepted, "
+        "and the MAC equal",
+        "  over exactly one frame of each expected id. A spoofed or replayed frame never moves",
+        "  an actuator; the node reports refusals and intruders in ACT_HB (FaultFlags bit 4,",
+        "  RxErrors), which the STM32 reports as the check `auth` on `act`.",
         "",
     ]
     return L
@@ -488,6 +590,22 @@ def _budget_section() -> list[str]:
         ],
         rows,
     )
+    L += [
+        "",
+        "Receive queues (each node's software queue of "
+        f"{bd.DEFAULT_RX_QUEUE_FRAMES} frames, drained once a tick;",
+        "the frames its acceptance filter passes in the worst tick; a queue that overflows",
+        "makes the schedule not fit, as the bits do):",
+        "",
+    ]
+    L += _table(
+        ["Node", "Frames in the worst tick", "Queue", "Fits", "Passes its filter"],
+        [
+            [q.node, str(q.frames), str(q.queue_frames), "yes" if q.fits else "**no**",
+             ", ".join(q.messages)]
+            for q in bd.rx_queues()
+        ],
+    )  # fmt: skip
     L += ["", "Per frame:", ""]
     c = bd.can_budget(1_000_000)
     L += _table(

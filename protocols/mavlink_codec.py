@@ -16,8 +16,18 @@ format, field order, array lengths) into pymavlink's message object.
 
 Signing (MAVLink 2): signature = first 6 bytes of SHA-256(key ‖ frame[0 : end of
 timestamp]), i.e. over the secret key, the whole frame from the 0xFD magic through the
-CRC, the link id byte and the 6-byte little-endian timestamp. Timestamps count 10 µs since
-2015-01-01T00:00:00Z and must strictly increase per (link id, system id, component id).
+CRC, the link id byte and the 6-byte little-endian timestamp. Timestamps are real time,
+10 µs since 2015-01-01T00:00:00Z, from the node's :class:`~protocols.signing_time.
+SigningClock` (persisted, so never reused), and must strictly increase per (link id,
+system id, component id). The receiver refuses a signed frame stamped before its own boot
+(an earlier session, or before a reset), more than ``future_window`` ahead of its clock, or
+not newer than its stream's last; a new stream may start at most 60 s behind.
+
+No frame hides another: a dropped frame is rescanned from its second byte (a verified one
+from its signature block), and after an accepted frame the receiver goes on at the first
+place inside it where a signed frame may start (for a verified frame, inside its signature
+block only), so a forged unsigned header whose CRC matches over the genuine frame's first
+bytes cannot swallow that frame: both are delivered and the overlap is counted.
 """
 
 from __future__ import annotations
@@ -38,6 +48,7 @@ from protocols.mavlink_messages import (
     CommandLong,
     DebugVect,
     FieldLimits,
+    FieldProblem,
     Heartbeat,
     LocalPositionNed,
     MavMessage,
@@ -46,6 +57,7 @@ from protocols.mavlink_messages import (
     SysStatus,
     VisionPositionEstimate,
 )
+from protocols.signing_time import TIMESTAMP_MAX, SigningClock
 
 MAGIC_V2 = 0xFD  # MAVLink 2 start-of-frame
 HEADER_LEN = 10  # [B] magic, len, incompat, compat, seq, sysid, compid, msgid (3 B)
@@ -59,7 +71,13 @@ KEY_LEN = 32  # [B] signing secret key
 # keeps runs bit-identical; timestamps then advance with simulated time.
 DEFAULT_INITIAL_TIMESTAMP = 3287 * 86_400 * 100_000  # [10 µs]
 NEW_STREAM_WINDOW = 6_000_000  # [10 µs] a new stream may start ≤ 60 s behind (as pymavlink)
-TIMESTAMP_MAX = (1 << 48) - 1  # [10 µs] 48-bit field
+# [10 µs] how far ahead of the STM32's clock a signed frame may be: the nodes' clocks agree
+# to well within it, and a frame accepted this far ahead holds the genuine stream off for
+# no longer than this, under the reference's 200 ms failsafe limit
+STM32_FUTURE_WINDOW = 10_000  # 100 ms
+# [10 µs] the Jetson's window: after a reset of its clock it runs on from its storage (up
+# to a minute behind) and must accept, and adopt, the STM32's newer timestamps
+JETSON_FUTURE_WINDOW = NEW_STREAM_WINDOW
 # A published development key: deterministic runs and tests. Replace it on real hardware.
 DEFAULT_SIGNING_KEY = hashlib.sha256(b"tasr-fil development link key").digest()
 
@@ -94,14 +112,16 @@ LINK_MESSAGES: dict[Direction, tuple[type[MavMessage], ...]] = {
     ),
 }
 
-# Signed by default: every message that changes the receiver's state. Heartbeats and
-# telemetry change none (liveness is judged from the signed reference stream), so they go
-# unsigned and save 13 B each.
+# Signed by default: every message that changes the receiver's state. The STM32 judges the
+# Jetson's liveness by its HEARTBEAT too, so every Jetson → STM32 message is signed (a
+# heartbeat replayed from another session must not fake a live Jetson). The STM32 signs its
+# 1 Hz HEARTBEAT: a Jetson that restarted with its clock reset adopts its timestamp (the
+# signing rules' catch-up) within a second. Telemetry changes nothing: unsigned, 13 B less.
 DEFAULT_SIGNED: dict[Direction, frozenset[str]] = {
     Direction.JETSON_TO_STM32: frozenset(
-        {"SET_POSITION_TARGET_LOCAL_NED", "VISION_POSITION_ESTIMATE", "COMMAND_LONG"}
+        {"SET_POSITION_TARGET_LOCAL_NED", "VISION_POSITION_ESTIMATE", "COMMAND_LONG", "HEARTBEAT"}
     ),
-    Direction.STM32_TO_JETSON: frozenset({"COMMAND_ACK"}),
+    Direction.STM32_TO_JETSON: frozenset({"COMMAND_ACK", "HEARTBEAT"}),
 }
 
 
@@ -119,7 +139,8 @@ class SigningConfig:
 
     key: bytes = DEFAULT_SIGNING_KEY  # 32-byte secret shared by both ends
     link_id: int = 0  # this sender's link id (0..255)
-    initial_timestamp: int = DEFAULT_INITIAL_TIMESTAMP  # [10 µs since 2015-01-01] at t = 0
+    # [10 µs since 2015-01-01] the node's real-time clock at t = 0 (the session's start)
+    initial_timestamp: int = DEFAULT_INITIAL_TIMESTAMP
 
     def __post_init__(self) -> None:
         _check_key(self.key)
@@ -155,8 +176,10 @@ class _WriteCollector:
 class MavlinkEncoder:
     """Encodes records into MAVLink 2 frames of one (system, component) sender.
 
-    Owns the sequence number and the signing timestamp, which advances with the simulated
-    time given to :meth:`encode`: ``max(previous + 1, initial_timestamp + t_us // 10)``.
+    Owns the sequence number; the signing timestamp comes from the node's ``clock``
+    (:class:`~protocols.signing_time.SigningClock`, by default a fresh one whose RTC reads
+    ``signing.initial_timestamp`` at t = 0): ``max(previous + 1, clock at t_us)`` for the
+    simulated time given to :meth:`encode`.
     """
 
     def __init__(
@@ -166,6 +189,9 @@ class MavlinkEncoder:
         signing: SigningConfig | None = None,
         signed_messages: Iterable[str] = (),
         limits: FieldLimits = DEFAULT_LIMITS,
+        *,
+        clock: SigningClock | None = None,
+        saturate: bool = False,
     ) -> None:
         for name, value in (("system_id", system_id), ("component_id", component_id)):
             if not 0 <= value <= 0xFF:
@@ -177,12 +203,17 @@ class MavlinkEncoder:
             )
         self._signing = signing
         self._limits = limits
+        # saturate: a float field beyond its limit is sent at the limit (NaN as 0) and
+        # counted per message, instead of raising (a firmware's telemetry never crashes it)
+        self._saturate = saturate
+        self.saturated: dict[str, int] = {}
         self._out = _WriteCollector()
         self._mav = mavlink2.MAVLink(self._out, srcSystem=system_id, srcComponent=component_id)
+        self._clock: SigningClock | None = None
         if signing is not None:
+            self._clock = SigningClock(signing.initial_timestamp) if clock is None else clock
             self._mav.signing.secret_key = signing.key
             self._mav.signing.link_id = signing.link_id
-            self._mav.signing.timestamp = signing.initial_timestamp
 
     @property
     def seq(self) -> int:
@@ -190,9 +221,14 @@ class MavlinkEncoder:
         return int(self._mav.seq)
 
     @property
+    def clock(self) -> SigningClock | None:
+        """The signing clock (None without signing)."""
+        return self._clock
+
+    @property
     def signing_timestamp(self) -> int:
         """Lowest signing timestamp the next signed frame may carry [10 µs]."""
-        return int(self._mav.signing.timestamp)
+        return 0 if self._clock is None else self._clock.last + 1
 
     def is_signed(self, record: MavMessage) -> bool:
         """Whether this encoder signs ``record``'s message type by default."""
@@ -212,19 +248,42 @@ class MavlinkEncoder:
         record.check_representable(mav_msg)
         if validate:
             problem = record.check(self._limits)
-            if problem is not None:
+            if problem is not None and self._saturate:
+                record = self._saturated(record, problem)
+                mav_msg = record.to_mavlink()
+            elif problem is not None:
                 raise EncodeError(str(problem))
         do_sign = self.is_signed(record) if sign is None else sign
         if do_sign:
-            if self._signing is None:
+            if self._clock is None:
                 raise EncodeError(f"{record.msg_name()} must be signed: no SigningConfig given")
-            stamp = self._signing.initial_timestamp + t_us // 10
-            self._mav.signing.timestamp = max(int(self._mav.signing.timestamp), stamp)
-            if self._mav.signing.timestamp > TIMESTAMP_MAX:
-                raise EncodeError("signing timestamp exceeds 48 bits")
+            try:
+                self._mav.signing.timestamp = self._clock.next(t_us)
+            except ProtocolError as err:
+                raise EncodeError(str(err)) from err
         self._mav.signing.sign_outgoing = do_sign
         self._mav.send(mav_msg)
         return self._out.last
+
+    def _saturated(self, record: MavMessage, problem: FieldProblem) -> MavMessage:
+        """``record`` with every float field beyond its limit set to the limit (NaN to 0),
+        counted once in :attr:`saturated`; a problem that is not a float's raises."""
+        name = record.msg_name()
+        for _ in range(len(fields(record))):  # type: ignore[arg-type]
+            v = problem.value
+            if problem.limit is None or not isinstance(v, float):
+                raise EncodeError(str(problem))
+            value = problem.limit if v > 0 else (-problem.limit if v < 0 else 0.0)  # NaN: 0
+            try:
+                record = replace(record, **{problem.field: value})  # type: ignore[type-var]
+            except TypeError as err:
+                raise EncodeError(str(problem)) from err
+            next_problem = record.check(self._limits)
+            if next_problem is None:
+                self.saturated[name] = self.saturated.get(name, 0) + 1
+                return record
+            problem = next_problem
+        raise EncodeError(str(problem))
 
 
 @dataclass(frozen=True, slots=True)
@@ -242,6 +301,8 @@ class Received:
 
 
 MavlinkListener = Callable[[Received], None]  # called with each accepted frame
+# called with (counter kind, message name or "") of each counted drop
+MavlinkDropListener = Callable[[str, str], None]
 
 
 @dataclass(slots=True)
@@ -260,7 +321,11 @@ class MavlinkRxCounters:
     bad_flags: int = 0  # incompat flags other than SIGNED
     unsigned: int = 0  # unsigned frame of a message that must be signed
     bad_signature: int = 0  # signature does not verify with the key
-    replayed: int = 0  # signing timestamp not newer than the stream's last (or too old)
+    replayed: int = 0  # signed before this boot, not newer than its stream's last, or too old
+    future: int = 0  # signing timestamp too far ahead of the receiver's clock
+    # an authentic frame started inside the frame accepted before it (a forged header whose
+    # CRC matched over the genuine frame's first bytes): both delivered, this counted
+    overlap: int = 0
     non_finite: int = 0  # NaN/Inf in a checked float field
     out_of_range: int = 0  # checked field outside its limits or enum
     wrong_target: int = 0  # addressed to another system/component
@@ -268,7 +333,7 @@ class MavlinkRxCounters:
 
     @property
     def dropped(self) -> int:
-        """Frames dropped, all kinds (seq_lost and bytes_skipped excluded)."""
+        """Frames dropped, all kinds (seq_lost, bytes_skipped and overlap excluded)."""
         return (
             self.crc_error
             + self.unknown_id
@@ -277,6 +342,7 @@ class MavlinkRxCounters:
             + self.unsigned
             + self.bad_signature
             + self.replayed
+            + self.future
             + self.non_finite
             + self.out_of_range
             + self.wrong_target
@@ -333,7 +399,7 @@ class _Spec:
 
 
 class MavlinkReceiver:
-    """Streaming MAVLink 2 receiver of one link direction; pure (no I/O, no clock).
+    """Streaming MAVLink 2 receiver of one link direction; pure (no I/O, no clock of its own).
 
     ``accepted`` are the record types expected on the link; frames of any other id are
     dropped as ``unknown_id``. With a ``key``, signed frames are verified (and messages in
@@ -342,8 +408,15 @@ class MavlinkReceiver:
     ``component_id``); a target component of 0 (all components) is accepted.
     MAVLink 1 frames (0xFE) are not part of the link and are skipped as bytes.
 
+    Signing time: ``clock`` is the receiving node's :class:`~protocols.signing_time.
+    SigningClock` (shared with its encoder: a verified newer timestamp is adopted). A signed
+    frame stamped before the node's boot (``clock.boot_timestamp``, else
+    ``initial_timestamp``) is refused as replayed; when :meth:`feed` is given the time, one
+    stamped more than ``future_window`` ahead of the node's clock is refused as ``future``.
+
     Listeners (:meth:`add_listener`, python-can's ``Listener`` idea) are called with each
-    frame that passed every check, in order, instead of wrapping :meth:`feed`.
+    frame that passed every check, in order, instead of wrapping :meth:`feed`; drop
+    listeners (:meth:`add_drop_listener`) with the kind of each counted drop.
     """
 
     def __init__(
@@ -356,6 +429,8 @@ class MavlinkReceiver:
         require_signed: Iterable[str] = (),
         initial_timestamp: int = DEFAULT_INITIAL_TIMESTAMP,
         limits: FieldLimits = DEFAULT_LIMITS,
+        clock: SigningClock | None = None,
+        future_window: int | None = None,
     ) -> None:
         self._specs: dict[int, _Spec] = {}
         for rec in accepted:
@@ -372,19 +447,29 @@ class MavlinkReceiver:
             _check_key(key)
         elif self._require:
             raise ProtocolError("require_signed needs a signing key: none given")
+        if future_window is not None and future_window < 0:
+            raise ProtocolError(f"future_window {future_window} is not allowed: ≥ 0 (10 µs)")
         self._key = key
         self._system_id = system_id
         self._component_id = component_id
         self._limits = limits
-        self._now = initial_timestamp  # [10 µs] newest verified timestamp (or the start)
+        self._clock = clock
+        self._future_window = future_window
+        # [10 µs] signed before this is signed before this node booted
+        self._boot = clock.boot_timestamp if clock is not None else initial_timestamp
+        self._now = self._boot  # [10 µs] newest verified timestamp (or the boot's)
+        self._clock_now: int | None = None  # [10 µs] the node's clock during a feed
         self._stream_ts: dict[tuple[int, int, int], int] = {}
         self._last_seq: dict[tuple[int, int], int] = {}
         self._buf = bytearray()
         self._bad_until = 0  # buffer index before which failed candidates are not recounted
+        self._inside_until = 0  # buffer index before which a frame was already accepted
+        self._overlap_counted = False  # the accepted frame's overlap is counted (once)
         self._c = MavlinkRxCounters()
-        self._rescan = ""  # set by _accept: "frame" or "signature" — what to rescan
+        self._verified = False  # set by _accept: the candidate's signature verified
         self.last_drop = ""  # why the most recent frame was dropped (diagnostics)
         self._listeners: tuple[MavlinkListener, ...] = ()
+        self._drop_listeners: tuple[MavlinkDropListener, ...] = ()
 
     def add_listener(self, listener: MavlinkListener) -> None:
         """Call ``listener(received)`` with every frame that passed every check.
@@ -401,6 +486,12 @@ class MavlinkReceiver:
         listeners.remove(listener)
         self._listeners = tuple(listeners)
 
+    def add_drop_listener(self, listener: MavlinkDropListener) -> None:
+        """Call ``listener(kind, message name)`` with every drop as it is counted (kind is
+        the counter's name; the name is "" when the header did not say). A listener must
+        not feed this receiver."""
+        self._drop_listeners = (*self._drop_listeners, listener)
+
     @property
     def counters(self) -> MavlinkRxCounters:
         """A snapshot of the counters."""
@@ -411,19 +502,51 @@ class MavlinkReceiver:
         """Bytes held waiting for the rest of a frame."""
         return len(self._buf)
 
-    def _fail(self, start: int, span: int, kind: str, why: str) -> None:
-        """Count a failed candidate once per corrupted region."""
-        if start >= self._bad_until:
-            setattr(self._c, kind, getattr(self._c, kind) + 1)
-            self.last_drop = why
-        self._bad_until = max(self._bad_until, start + span)
-
-    def _drop(self, kind: str, why: str) -> None:
+    def _count(self, kind: str, name: str, why: str) -> None:
         setattr(self._c, kind, getattr(self._c, kind) + 1)
         self.last_drop = why
+        for listener in self._drop_listeners:
+            listener(kind, name)
 
-    def feed(self, data: bytes) -> list[Received]:
-        """Take the next chunk of bytes; return the frames completed by it that passed."""
+    def _fail(self, start: int, span: int, kind: str, why: str, name: str = "") -> None:
+        """Count a failed candidate once per corrupted region."""
+        if start >= self._bad_until:
+            self._count(kind, name, why)
+        self._bad_until = max(self._bad_until, start + span)
+
+    def _drop(self, kind: str, why: str, name: str) -> None:
+        self._count(kind, name, why)
+
+    def _may_be_signed(self, buf: bytearray, j: int, n: int) -> bool:
+        """Whether the bytes at ``j`` (a 0xFD) may start a signed frame of this link, from
+        as much of the header as has arrived."""
+        if j + 2 < n and buf[j + 2] != IFLAG_SIGNED:
+            return False
+        if j + 9 < n:
+            spec = self._specs.get(buf[j + 7] | (buf[j + 8] << 8) | (buf[j + 9] << 16))
+            return spec is not None and 0 < buf[j + 1] <= spec.max_len
+        return True
+
+    def _rescan_from(self, buf: bytearray, start: int, end: int, n: int) -> int:
+        """Where to go on after a frame accepted over [.., end): the first place in
+        [start, end) where a signed frame may start (a frame that borrowed the next frame's
+        first bytes, or a forged unsigned frame over a genuine one), else ``end``."""
+        j = buf.find(MAGIC_V2, start, end)
+        while j >= 0:
+            if self._may_be_signed(buf, j, n):
+                return j
+            j = buf.find(MAGIC_V2, j + 1, end)
+        return end
+
+    def _skipped(self, start: int, end: int) -> None:
+        """Count the bytes [start, end) as skipped, but not those of a frame accepted."""
+        self._c.bytes_skipped += max(0, end - max(start, self._inside_until))
+
+    def feed(self, data: bytes, t_us: int | None = None) -> list[Received]:
+        """Take the next chunk of bytes (received by ``t_us``, when given: the future check
+        then applies); return the frames completed by it that passed."""
+        clock = self._clock
+        self._clock_now = clock.now(t_us) if clock is not None and t_us is not None else None
         buf = self._buf
         buf += data
         out: list[Received] = []
@@ -432,10 +555,10 @@ class MavlinkReceiver:
         while True:
             i = buf.find(MAGIC_V2, pos)
             if i < 0:
-                self._c.bytes_skipped += n - pos
+                self._skipped(pos, n)
                 pos = n
                 break
-            self._c.bytes_skipped += i - pos
+            self._skipped(pos, i)
             pos = i
             if n - pos < HEADER_LEN:
                 break
@@ -445,24 +568,28 @@ class MavlinkReceiver:
             total = HEADER_LEN + mlen + CRC_LEN + (SIGNATURE_LEN if signed else 0)
             if iflags & ~IFLAG_SIGNED:
                 self._fail(pos, total, "bad_flags", f"incompat flags 0x{iflags:02x}")
-                self._c.bytes_skipped += 1
+                self._skipped(pos, pos + 1)
                 pos += 1
                 continue
             msgid = buf[pos + 7] | (buf[pos + 8] << 8) | (buf[pos + 9] << 16)
             spec = self._specs.get(msgid)
             if spec is None:
                 self._fail(pos, total, "unknown_id", f"message id {msgid} not on this link")
-                self._c.bytes_skipped += 1
+                self._skipped(pos, pos + 1)
                 pos += 1
                 continue
+            name = spec.record.msg_name()
             if mlen == 0 or mlen > spec.max_len:
                 self._fail(
-                    pos,
-                    total,
-                    "bad_length",
-                    f"{spec.record.msg_name()} payload {mlen} B: allowed 1..{spec.max_len}",
-                )
-                self._c.bytes_skipped += 1
+                    pos, total, "bad_length", f"{name} payload {mlen} B: allowed 1..{spec.max_len}",
+                    name,
+                )  # fmt: skip
+                self._skipped(pos, pos + 1)
+                pos += 1
+                continue
+            inside = pos < self._inside_until  # starts inside a frame already accepted
+            if inside and not (signed and self._key is not None):
+                self._skipped(pos, pos + 1)  # only a signed frame may overlap an accepted one
                 pos += 1
                 continue
             if n - pos < total:
@@ -470,28 +597,43 @@ class MavlinkReceiver:
             end_crc = pos + HEADER_LEN + mlen
             crc = _crc16(bytes(buf[pos + 1 : end_crc]) + spec.extra_byte)
             if crc != buf[end_crc] | (buf[end_crc + 1] << 8):
-                self._fail(pos, total, "crc_error", f"{spec.record.msg_name()} CRC mismatch")
-                self._c.bytes_skipped += 1
+                self._fail(pos, total, "crc_error", f"{name} CRC mismatch", name)
+                self._skipped(pos, pos + 1)
                 pos += 1
                 continue
             frame = bytes(buf[pos : pos + total])
             got = self._accept(frame, spec, signed)
-            if got is None and self._rescan:
-                # A frame cut short borrows the next frame's first bytes. Not authentic
-                # (bad signature): its framing proves nothing, resync one byte on. Replayed
-                # (authentic): rescan only its signature block. Candidates inside are not
-                # counted again.
-                self._bad_until = pos + total
-                skip = 1 if self._rescan == "frame" else end_crc + CRC_LEN - pos
-                self._c.bytes_skipped += skip
+            sig_start = end_crc + CRC_LEN
+            if got is None:
+                # A dropped frame hides nothing: resync one byte on (a verified frame's bytes
+                # up to its signature are its own: rescan from its signature block). Failed
+                # candidates inside are not counted again.
+                self._bad_until = max(self._bad_until, pos + total)
+                skip = sig_start - pos if self._verified else 1
+                self._skipped(pos, pos + skip)
                 pos += skip
                 continue
-            pos += total
-            self._bad_until = pos  # a valid frame ends any corrupted region
-            if got is not None:
-                out.append(got)
+            if inside and not self._overlap_counted:
+                # an authentic frame started inside the one accepted before it: that one was
+                # forged over it (its CRC matched), or borrowed its first bytes
+                self._overlap_counted = True
+                self._count("overlap", name, f"{name} started inside the frame before it")
+            end = pos + total
+            # Go on where a signed frame may start inside this one (a forged unsigned
+            # header with a matching CRC cannot swallow the genuine frame behind it; a
+            # verified frame's own bytes end at its signature block): rare, and nothing
+            # unsigned is taken from inside it.
+            start = sig_start if self._verified else pos + 1
+            nxt = self._rescan_from(buf, start, end, n) if self._key is not None else end
+            if nxt < end:
+                self._inside_until = end
+                self._overlap_counted = False
+            self._bad_until = end  # a valid frame ends any corrupted region
+            pos = nxt
+            out.append(got)
         del buf[:pos]
         self._bad_until = max(0, self._bad_until - pos)
+        self._inside_until = max(0, self._inside_until - pos)
         if self._listeners:  # one test when nobody listens: the hot path stays as it was
             for got in out:
                 for listener in self._listeners:
@@ -505,28 +647,38 @@ class MavlinkReceiver:
         link_id: int | None = None
         stamp: int | None = None
         verified = False
-        self._rescan = ""
+        self._verified = False
         if signed and self._key is not None:
             link_id = frame[-13]
             stamp = int.from_bytes(frame[-12:-6], "little")
             # Signature first: a forged frame must not touch the stream's timestamp.
             if frame_signature(self._key, frame[:-6]) != frame[-6:]:
-                self._drop("bad_signature", f"{name} signature does not verify")
-                self._rescan = "frame"
+                self._drop("bad_signature", f"{name} signature does not verify", name)
+                return None
+            self._verified = True
+            if stamp < self._boot:
+                self._drop("replayed", f"{name} signed at {stamp}, before this boot", name)
+                return None
+            now = self._clock_now
+            window = self._future_window
+            if now is not None and window is not None and stamp > now + window:
+                self._drop("future", f"{name} signed at {stamp}, ahead of {now}", name)
                 return None
             key = (link_id, sysid, compid)
             last = self._stream_ts.get(key)
+            current = self._now if now is None else max(self._now, now)
             if (last is not None and stamp <= last) or (
-                last is None and stamp + NEW_STREAM_WINDOW < self._now
+                last is None and stamp + NEW_STREAM_WINDOW < current
             ):
-                self._drop("replayed", f"{name} signing timestamp {stamp} not newer")
-                self._rescan = "signature"
+                self._drop("replayed", f"{name} signing timestamp {stamp} not newer", name)
                 return None
             self._stream_ts[key] = stamp
             self._now = max(self._now, stamp)
+            if self._clock is not None:
+                self._clock.observe(stamp)
             verified = True
         elif not signed and name in self._require:
-            self._drop("unsigned", f"{name} must be signed")
+            self._drop("unsigned", f"{name} must be signed", name)
             return None
         # Authentic from here: its sequence number counts as received.
         skey = (sysid, compid)
@@ -537,16 +689,16 @@ class MavlinkReceiver:
         try:
             decoded = spec.decode(frame[HEADER_LEN : HEADER_LEN + frame[1]])
         except (struct.error, TypeError, ValueError):
-            self._drop("out_of_range", f"{name} payload did not decode")  # cannot happen
+            self._drop("out_of_range", f"{name} payload did not decode", name)  # cannot happen
             return None
         try:
             record = spec.record.from_mavlink(decoded)
         except (EncodeError, ValueError, TypeError) as err:
-            self._drop("out_of_range", f"{name}: {err}")
+            self._drop("out_of_range", f"{name}: {err}", name)
             return None
         problem = record.check(self._limits)
         if problem is not None:
-            self._drop(problem.kind, str(problem))
+            self._drop(problem.kind, str(problem), name)
             return None
         targets = record.targets()
         if targets is not None and (
@@ -556,6 +708,7 @@ class MavlinkReceiver:
                 "wrong_target",
                 f"{name} for {targets[0]}/{targets[1]}: this is "
                 f"{self._system_id}/{self._component_id}",
+                name,
             )
             return None
         self._c.frames_ok += 1
@@ -569,24 +722,34 @@ def jetson_encoder(
     signing: SigningConfig | None = DEFAULT_SIGNING,
     signed_messages: Iterable[str] | None = None,
     limits: FieldLimits = DEFAULT_LIMITS,
+    *,
+    clock: SigningClock | None = None,
 ) -> MavlinkEncoder:
     """Encoder of the Jetson (system 1, component 191), signing the default set."""
     signed = (
         DEFAULT_SIGNED[Direction.JETSON_TO_STM32] if signed_messages is None else signed_messages
     )
-    return MavlinkEncoder(JETSON_SYSTEM_ID, JETSON_COMPONENT_ID, signing, signed, limits)
+    return MavlinkEncoder(
+        JETSON_SYSTEM_ID, JETSON_COMPONENT_ID, signing, signed, limits, clock=clock
+    )
 
 
 def stm32_encoder(
     signing: SigningConfig | None = DEFAULT_SIGNING,
     signed_messages: Iterable[str] | None = None,
     limits: FieldLimits = DEFAULT_LIMITS,
+    *,
+    clock: SigningClock | None = None,
+    saturate: bool = False,
 ) -> MavlinkEncoder:
-    """Encoder of the STM32 (system 1, component 1), signing the default set."""
+    """Encoder of the STM32 (system 1, component 1), signing the default set (``saturate``:
+    see :class:`MavlinkEncoder`)."""
     signed = (
         DEFAULT_SIGNED[Direction.STM32_TO_JETSON] if signed_messages is None else signed_messages
     )
-    return MavlinkEncoder(STM32_SYSTEM_ID, STM32_COMPONENT_ID, signing, signed, limits)
+    return MavlinkEncoder(
+        STM32_SYSTEM_ID, STM32_COMPONENT_ID, signing, signed, limits, clock=clock, saturate=saturate
+    )
 
 
 def stm32_receiver(
@@ -594,8 +757,11 @@ def stm32_receiver(
     require_signed: Iterable[str] | None = None,
     initial_timestamp: int = DEFAULT_INITIAL_TIMESTAMP,
     limits: FieldLimits = DEFAULT_LIMITS,
+    *,
+    clock: SigningClock | None = None,
+    future_window: int | None = STM32_FUTURE_WINDOW,
 ) -> MavlinkReceiver:
-    """The STM32's receiver of the Jetson → STM32 direction."""
+    """The STM32's receiver of the Jetson → STM32 direction (``clock``: the STM32's)."""
     d = Direction.JETSON_TO_STM32
     req = (
         (DEFAULT_SIGNED[d] if key is not None else ()) if require_signed is None else require_signed
@@ -608,6 +774,8 @@ def stm32_receiver(
         require_signed=req,
         initial_timestamp=initial_timestamp,
         limits=limits,
+        clock=clock,
+        future_window=future_window,
     )
 
 
@@ -616,8 +784,11 @@ def jetson_receiver(
     require_signed: Iterable[str] | None = None,
     initial_timestamp: int = DEFAULT_INITIAL_TIMESTAMP,
     limits: FieldLimits = DEFAULT_LIMITS,
+    *,
+    clock: SigningClock | None = None,
+    future_window: int | None = JETSON_FUTURE_WINDOW,
 ) -> MavlinkReceiver:
-    """The Jetson's receiver of the STM32 → Jetson direction."""
+    """The Jetson's receiver of the STM32 → Jetson direction (``clock``: the Jetson's)."""
     d = Direction.STM32_TO_JETSON
     req = (
         (DEFAULT_SIGNED[d] if key is not None else ()) if require_signed is None else require_signed
@@ -630,4 +801,6 @@ def jetson_receiver(
         require_signed=req,
         initial_timestamp=initial_timestamp,
         limits=limits,
+        clock=clock,
+        future_window=future_window,
     )

@@ -75,6 +75,7 @@ class FieldProblem:
     field: str
     value: object
     allowed: str
+    limit: float | None = None  # the bound |value| ≤ limit of a float field (saturation)
 
     def __str__(self) -> str:
         return f"{self.message}.{self.field} = {self.value!r} is not allowed: {self.allowed}"
@@ -84,9 +85,9 @@ def _check_float(msg: str, name: str, value: float, bound: float, unit: str) -> 
     if -bound <= value <= bound:
         return None  # the usual case first (bounds are finite: NaN and ±inf fail it)
     if not math.isfinite(value):
-        return FieldProblem("non_finite", msg, name, value, "a finite float")
+        return FieldProblem("non_finite", msg, name, value, "a finite float", bound)
     if abs(value) > bound:
-        return FieldProblem("out_of_range", msg, name, value, f"|{name}| ≤ {bound:g} {unit}")
+        return FieldProblem("out_of_range", msg, name, value, f"|{name}| ≤ {bound:g} {unit}", bound)
     return None
 
 

@@ -22,7 +22,7 @@ import math
 from abc import ABC, abstractmethod
 from collections import deque
 from dataclasses import dataclass
-from typing import Generic, TypeVar
+from typing import Generic, Protocol, TypeVar
 
 import numpy as np
 
@@ -41,8 +41,11 @@ def wrap_angle(a: float) -> float:
 
 
 def quantize(v: float, step: float) -> float:
-    """``v`` rounded to the nearest multiple of ``step`` (``step`` = 0: unchanged)."""
-    return step * round(v / step) if step > 0.0 else v
+    """``v`` rounded to the nearest multiple of ``step`` (``step`` = 0, ``v`` not a number,
+    or a step so fine that the count of steps overflows: unchanged — a NaN reading stays
+    NaN for the node to flag)."""
+    steps = v / step if step > 0.0 else math.inf
+    return step * round(steps) if math.isfinite(steps) else v
 
 
 def depth_to_pressure_pa(depth_m: float, atmosphere_pa: float = ATMOSPHERE_PA) -> float:
@@ -102,6 +105,15 @@ class ImuReading:
 
 
 R = TypeVar("R")
+R_co = TypeVar("R_co", covariant=True)
+
+
+class Sensor(Protocol[R_co]):
+    """Anything that samples like a sensor (the models below, or a wrapped one)."""
+
+    def sample(self, t_us: int, truth: PlantState) -> R_co | None:
+        """Newest reading delivered by ``t_us``, or None."""
+        ...
 
 
 class _SampledSensor(ABC, Generic[R]):

@@ -26,20 +26,36 @@ the feasible set is NOT convex, and heave capacity H(τu, m) = P(|A12|) + P(|A34
 non-monotone in τu (with m = 0: 1.9 N at τu = 0 and at |τu| = 4hc = 3.29 N, 0.95 N at
 |τu| = 2hc).
 
-Priority when τ cannot be achieved (lexicographic with a slack on heave):
+Priority when τ cannot be achieved (lexicographic):
 
 1. yaw: m is clamped to |m| ≤ 4 Fm (|τr| ≤ 0.475 N·m); never traded for heave or surge;
 2. surge is clamped to the horizontal budget |τu| ≤ 4 Fm - |m|;
 3. heave: if |τw| ≤ H(τu, m) the command is achieved exactly. Otherwise let H* be the best
    capacity on the SEGMENT from the surge command to 0 (surge is only reduced, never
-   amplified or reversed) and V* = min(|τw|, H*) - ε, ε = ``heave_slack_n`` (0.05 N). If
-   H(τu, m) ≥ V*, surge is kept and heave is H(τu, m) (short by < ε); else surge is given
-   up just enough: the largest |τu| on the segment with H ≥ V*, heave V*. The slack keeps
-   newtons of surge from being thrown away for millinewtons of heave (the feasible set is
-   not convex, so a strict order would jump between capacity branches on any excess), and
-   makes the switch continuous in |τw| at its threshold. With ε = 0 the order is strictly
-   lexicographic. (``heave_over_surge = False`` selects the other order for experiments:
-   surge kept, heave clamped to H(τu, m).)
+   amplified or reversed) and V* = min(|τw|, H*) - ε, ε = ``heave_slack_n`` (0 by
+   default). If H(τu, m) ≥ V*, surge is kept and heave is H(τu, m); else surge is given up
+   just enough: the largest |τu| on the segment with H ≥ V*, heave V*. A slack ε > 0 keeps
+   newtons of surge from being thrown away for millinewtons of heave where the command sits
+   on the upper branch, at the price of ε of heave on every tick that heave is short.
+   (``heave_over_surge = False`` selects the other order for experiments: surge kept, heave
+   clamped to H(τu, m).)
+
+Reversal hold (:func:`allocate_step`, :func:`allocate_step_q`: the allocation with its
+memory, what the firmware runs). H has two branches: the LOWER one, |τu| + |m| ≤ 2hc,
+where each pair's jets push the same way and the null space carries the heave, and the
+UPPER one, where a pair's jets push against each other (H back at 1.9 N at |τu| = 4hc,
+every jet at Fm and 30°). Moving between them reverses two jets: their thrust passes
+through zero (50 ms ESC lag) and their ankles swing through 2γmax = 60° (0.1 s at 600°/s),
+with the jets' heave component shrinking and even pointing the wrong way meanwhile — a loss
+the static B(γ)F does not show, and on the spiral at β = 5, where heave has no reserve,
+a depth error nothing recovers. A memoryless stage 3 jumps between the branches whenever
+the surge command crosses the upper branch's reach, which the surge loop, seeing the jump,
+does again a tick later. So while heave is short and the last allocation was on the lower
+branch, stage 3 searches the lower branch only, for at most ``reversal_hold_ticks``
+consecutive ticks (50: 1 s, against a 0.15 s reversal); then the upper branch is allowed
+again, so that a surge demand the lower branch cannot serve (the raster's 0.5 m/s legs)
+is not starved. The way down (upper → lower, heave first) is never held.
+:func:`allocate` and :func:`allocate_q` are one tick without memory (no hold).
 
 H is piecewise affine or monotone between at most 9 breakpoints (where |A| crosses 0, hc,
 2hc), so stage 3 is a scan of ≤ 9 closed-form values, then one root: exact linear
@@ -56,7 +72,7 @@ from __future__ import annotations
 
 import math
 import numbers
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from firmware_py.errors import ParameterError, QFormatError
 from firmware_py.signals import Wrench
@@ -89,11 +105,20 @@ N_SAT_COUNTERS = 3
 FORCE_FRAC_BITS = FORCE_FRAC  # Q8.23 forces [N] inside the allocator and for F (LSB 1.19e-7 N)
 GAMMA_FRAC_BITS = ANGLE_FRAC_BITS  # Q9.22 ankle angles [rad], the firmware's angle format
 FLOAT_BISECT_STEPS = 48  # bisection steps on a circle-limited piece (float): width 2^-48 · 3.8 N
+TELEMETRY_BISECT_STEPS = 16  # the same for the capacity telemetry: 3.8 N · 2^-16 = 58 µN
 Q_BISECT_STEPS = 27  # bisection steps (fixed point): 3.8 N · 2^23 < 2^27 LSB → 1 LSB
 FLUSH_TO_ZERO_N = 1e-300  # [N, N·m] flushed to 0: subnormals start at 2.2e-308; a margin for
 # the halvings and sums of the allocation
 FLOAT_TIE_N = 1e-12  # [N] capacities closer than this are a tie (flat pieces of H)
 Q_TIE_LSB = 3  # [Q8.23 LSB] the same in fixed point (two rounded products per capacity)
+# The hold keeps the lower branch only where that costs no heave; the branches' best heave
+# differ in fixed point by rounding alone where they are equal (6 LSB at |m| = 0: t·2hc
+# against the thrust circle's sqrt): a difference below this is no cost.
+Q_HOLD_TIE_LSB = 16  # [Q8.23 LSB] 1.9 µN
+FLOAT_HOLD_TIE_N = Q_HOLD_TIE_LSB * 2.0**-FORCE_FRAC  # [N] the same in the float model
+REVERSAL_HOLD_TICKS = 50  # [ticks] 1 s at 50 Hz: ≫ a two-jet reversal (0.05 s ESC lag + 0.1 s
+# ankle swing of 60° at 600°/s), so that at most one reversal pair happens per second
+MAX_REVERSAL_HOLD_TICKS = 3000  # [ticks] 60 s: a longer hold starves surge for good
 
 
 @dataclass(frozen=True, slots=True)
@@ -104,7 +129,11 @@ class AllocParams:
     ankle_limit_rad: float = ANKLE_LIMIT_RAD  # [rad] γmax, |γ_i| ≤ γmax
     lever_arm_m: float = LEVER_ARM_M  # [m] l
     heave_over_surge: bool = True  # stage 3 order; False: surge kept, heave clamped
-    heave_slack_n: float = 0.05  # [N] heave shortfall accepted before surge is given up
+    heave_slack_n: float = 0.0  # [N] heave shortfall accepted before surge is given up
+    reversal_hold_ticks: int = REVERSAL_HOLD_TICKS  # [ticks] lower branch kept while heave is
+    # short (allocate_step only); 0: no hold
+    _tan_limit: float = field(init=False, repr=False, compare=False)  # tan γmax, once
+    _h_corner: float = field(init=False, repr=False, compare=False)  # Fm cos γmax [N], once
 
     def __post_init__(self) -> None:
         _in_range("thrust_max_n", self.thrust_max_n, 1e-3, 8.0, "[N]")
@@ -115,16 +144,24 @@ class AllocParams:
         _in_range("heave_slack_n", self.heave_slack_n, 0.0, 0.5, "[N]")
         if not isinstance(self.heave_over_surge, bool):
             raise ParameterError("heave_over_surge", self.heave_over_surge, "True or False")
+        hold = self.reversal_hold_ticks
+        if type(hold) is not int or not 0 <= hold <= MAX_REVERSAL_HOLD_TICKS:
+            raise ParameterError(
+                "reversal_hold_ticks", hold, f"an int in 0..{MAX_REVERSAL_HOLD_TICKS} [ticks]"
+            )
+        # frozen: the derived constants are set once, here (the capacity needs them per call)
+        object.__setattr__(self, "_tan_limit", math.tan(self.ankle_limit_rad))
+        object.__setattr__(self, "_h_corner", self.thrust_max_n * math.cos(self.ankle_limit_rad))
 
     @property
     def tan_limit(self) -> float:
         """t = tan γmax: |v_i| ≤ t |h_i|."""
-        return math.tan(self.ankle_limit_rad)
+        return self._tan_limit
 
     @property
     def h_corner(self) -> float:
         """hc = Fm cos γmax [N]: the horizontal part of a full, fully tilted jet."""
-        return self.thrust_max_n * math.cos(self.ankle_limit_rad)
+        return self._h_corner
 
 
 def _in_range(name: str, value: float, lo: float, hi: float, unit: str) -> None:
@@ -132,6 +169,33 @@ def _in_range(name: str, value: float, lo: float, hi: float, unit: str) -> None:
         raise ParameterError(name, value, f"a number in [{lo:.6g}, {hi:.6g}] {unit}")
     if not (math.isfinite(value) and lo <= value <= hi):
         raise ParameterError(name, value, f"a number in [{lo:.6g}, {hi:.6g}] {unit}")
+
+
+@dataclass(frozen=True, slots=True)
+class BranchState:
+    """The reversal hold's memory between ticks (C: a static struct beside the allocator).
+
+    Shared by the float and the fixed-point allocation: a flag and a tick count.
+    """
+
+    upper: bool = False  # the last allocation was on the upper branch (|τu| + |m| > 2hc)
+    held_ticks: int = 0  # consecutive ticks the upper branch was asked for and refused
+
+
+def next_branch(hold_ticks: int, state: BranchState, upper: bool, contested: bool) -> BranchState:
+    """The hold's memory after a tick that ended on ``upper`` (float and fixed point).
+
+    ``contested``: heave was short and the surge command reached beyond the lower branch
+    while the allocation was on it. The count saturates at ``hold_ticks`` (C: no wrap).
+    """
+    if upper or state.upper or not contested:
+        return BranchState(upper, 0)
+    return BranchState(upper, min(state.held_ticks + 1, hold_ticks))
+
+
+def _hold_applies(hold_ticks: int, state: BranchState | None) -> bool:
+    """The lower branch is held this tick (if the command asks beyond it while heave is short)."""
+    return state is not None and not state.upper and state.held_ticks < hold_ticks
 
 
 @dataclass(frozen=True, slots=True)
@@ -195,7 +259,9 @@ def _breakpoints(s1: float, mu: float, hc: float) -> list[float]:
     return sorted({s1, 0.0} | inner, reverse=True)
 
 
-def _surge_for_heave(p: AllocParams, s1: float, mu: float, v: float) -> tuple[float, float]:
+def _surge_for_heave(
+    p: AllocParams, s1: float, mu: float, v: float, steps: int = FLOAT_BISECT_STEPS
+) -> tuple[float, float]:
     """Stage 3 of the priority: (|τu| kept, |heave| achieved) when H(s1, μ) < v."""
     hc = p.h_corner
     bs = _breakpoints(s1, mu, hc)
@@ -214,7 +280,7 @@ def _surge_for_heave(p: AllocParams, s1: float, mu: float, v: float) -> tuple[fl
     if abs(mu - mid) < 4 * hc and mu + mid < 4 * hc:  # affine piece: interpolation is exact
         s = lo + (hs[k] - target) * (hi - lo) / (hs[k] - hs[k - 1])
         return min(max(s, lo), hi), target
-    for _ in range(FLOAT_BISECT_STEPS):  # monotone piece with a circle-limited pair
+    for _ in range(steps):  # monotone piece with a circle-limited pair
         mid = 0.5 * (lo + hi)
         if _capacity(p, mid, mu) >= target:
             lo = mid
@@ -249,18 +315,65 @@ def allocate(
 ) -> Allocation:
     """Allocate τ (τu [N], τw [N], τr [N·m]) to four jets and four ankles (float golden).
 
-    Implements the priority of the module docstring; returns F, γ, the achieved τ and which
-    components saturated. Raises :class:`ParameterError` for a non-finite τ.
+    One tick without memory (no reversal hold): the priority of the module docstring;
+    returns F, γ, the achieved τ and which components saturated. Raises
+    :class:`ParameterError` for a non-finite τ.
     """
     p = params if params is not None else AllocParams()
+    return _allocate(p, tau_u, tau_w, tau_r, None)[0]
+
+
+def allocate_step(
+    state: BranchState,
+    tau_u: float,
+    tau_w: float,
+    tau_r: float,
+    params: AllocParams | None = None,
+) -> tuple[BranchState, Allocation]:
+    """One tick of the allocation with its reversal hold (float golden of the firmware's).
+
+    As :func:`allocate`, but while heave is short and ``state`` is on the lower branch,
+    surge stays on the lower branch for up to ``reversal_hold_ticks`` ticks (module
+    docstring). Returns the next state and the allocation.
+    """
+    p = params if params is not None else AllocParams()
+    out, upper, contested = _allocate(p, tau_u, tau_w, tau_r, state)
+    return next_branch(p.reversal_hold_ticks, state, upper, contested), out
+
+
+def _flushed(tau_u: float, tau_w: float, tau_r: float) -> tuple[float, float, float]:
+    """τ checked finite and flushed to zero below :data:`FLUSH_TO_ZERO_N`."""
     for name, val in (("tau_u", tau_u), ("tau_w", tau_w), ("tau_r", tau_r)):
         if isinstance(val, bool) or not isinstance(val, numbers.Real) or not math.isfinite(val):
             raise ParameterError(name, val, "a finite number (τu, τw [N], τr [N·m])")
     # flush to zero, as the M4's FPU in flush-to-zero mode does: a (near-)subnormal command
     # has lost the relative precision that the tan(π/6) tilt limit is checked with
-    tau_u, tau_w, tau_r = (
-        0.0 if abs(v) < FLUSH_TO_ZERO_N else float(v) for v in (tau_u, tau_w, tau_r)
-    )
+    u, w, r = (0.0 if abs(v) < FLUSH_TO_ZERO_N else float(v) for v in (tau_u, tau_w, tau_r))
+    return u, w, r
+
+
+@dataclass(frozen=True, slots=True)
+class _Stages:
+    """Stages 1-3 and the hold (float): the horizontal parts and heave to give the jets."""
+
+    m: float  # [N] τr / l after the yaw clamp
+    m_cmd: float  # [N] τr / l asked
+    u: float  # [N] surge to give
+    v: float  # [N] Σ v_i = -τw to give
+    sat_heave: bool
+    upper: bool  # |u| + |m| > 2hc: the upper branch
+    contested: bool  # the hold was asked for (see allocate_step)
+
+
+def _stages(
+    p: AllocParams,
+    tau_u: float,
+    tau_w: float,
+    tau_r: float,
+    state: BranchState | None,
+    *,
+    steps: int = FLOAT_BISECT_STEPS,
+) -> _Stages:
     fm4 = 4.0 * p.thrust_max_n
     m_cmd = tau_r / p.lever_arm_m  # m = τr / l [N]
     m = min(max(m_cmd, -fm4), fm4)  # stage 1: yaw
@@ -269,18 +382,42 @@ def allocate(
     v_cmd = -float(tau_w)  # Σ v_i = -τw
     mu, s1 = abs(m), abs(u1)
     v_abs = abs(v_cmd)
-    sat_heave = False
+    s_lower = max(0.0, 2.0 * p.h_corner - mu)  # the lower branch ends at |τu| = 2hc - |m|
     cap1 = _capacity(p, s1, mu)
     if v_abs <= cap1 + FLOAT_TIE_N:  # a rounding shortfall is a tie
-        u, v = u1, v_cmd
+        s, v_ok = s1, v_abs
     elif p.heave_over_surge:  # stage 3: heave before surge
-        s, v_ok = _surge_for_heave(p, s1, mu, v_abs)
-        sat_heave = v_ok < v_abs
-        u = math.copysign(s, u1)
-        v = math.copysign(v_ok, v_cmd)
+        s, v_ok = _surge_for_heave(p, s1, mu, v_abs, steps)
     else:  # stage 3, the alternative: surge kept, heave clamped to what is left
-        u, v = u1, math.copysign(cap1, v_cmd)
-        sat_heave = True
+        s, v_ok = s1, cap1
+    # the reversal hold: surge would go to the upper branch (two jets reverse) while heave
+    # asks more than the lower branch's end gives
+    h_lower = _capacity(p, s_lower, mu)
+    contested = p.heave_over_surge and 0.0 < s_lower < s and v_abs > h_lower + FLOAT_TIE_N
+    if contested and _hold_applies(p.reversal_hold_ticks, state):
+        s_low, v_low = (
+            (s_lower, v_abs) if v_abs <= h_lower else _surge_for_heave(p, s_lower, mu, v_abs, steps)
+        )
+        if v_low >= v_ok - FLOAT_HOLD_TIE_N:  # held only where that costs no heave
+            s, v_ok = s_low, v_low
+    return _Stages(
+        m=m,
+        m_cmd=m_cmd,
+        u=math.copysign(s, u1),
+        v=math.copysign(v_ok, v_cmd),
+        sat_heave=v_ok < v_abs,
+        upper=s + mu > 2.0 * p.h_corner,
+        contested=contested,
+    )
+
+
+def _allocate(
+    p: AllocParams, tau_u: float, tau_w: float, tau_r: float, state: BranchState | None
+) -> tuple[Allocation, bool, bool]:
+    """The allocation, whether it ended on the upper branch, and whether the hold was asked."""
+    tau_u, tau_w, tau_r = _flushed(tau_u, tau_w, tau_r)
+    st = _stages(p, tau_u, tau_w, tau_r, state)
+    m, u, v = st.m, st.u, st.v
     a12 = 0.5 * (m - u)  # h1 - h2
     a34 = 0.5 * (m + u)  # h3 - h4
     cap12 = pair_heave_capacity(p, a12)
@@ -297,14 +434,40 @@ def allocate(
         tau_w=-(v1 + v2 + v3 + v4),
         tau_r=p.lever_arm_m * (h1 - h2 + h3 - h4),
     )
-    return Allocation(
+    out = Allocation(
         F=F,
         gamma=gamma,
         achieved=achieved,
         sat_surge=u != tau_u,
-        sat_heave=sat_heave,
-        sat_yaw=m != m_cmd,
+        sat_heave=st.sat_heave,
+        sat_yaw=m != st.m_cmd,
     )
+    return out, st.upper, st.contested
+
+
+def capacity(
+    tau_u: float,
+    tau_w: float,
+    tau_r: float,
+    params: AllocParams | None = None,
+    state: BranchState | None = None,
+) -> Wrench:
+    """Per axis, the largest |τ| the allocation gives on it this tick (telemetry) [N, N·m].
+
+    What the allocation (with ``state``: with its reversal hold) achieves on one axis when
+    that axis asks for more than the jets can give and the other two keep their command:
+    yaw the whole horizontal budget 4 Fm l (it comes first); heave the best on the surge
+    segment the allocation may use; surge the most that still leaves the heave command (or,
+    beyond reach, the most heave). The feasible set is not convex: a smaller command is
+    not always achieved (H dips between the branches). Resolution: the bisection of
+    :data:`TELEMETRY_BISECT_STEPS` (58 µN) where a root lies on a circle-limited piece.
+    """
+    p = params if params is not None else AllocParams()
+    tau_u, tau_w, tau_r = _flushed(tau_u, tau_w, tau_r)
+    beyond = 8.0 * p.thrust_max_n  # [N] more than the four jets give on any axis
+    heave = _stages(p, tau_u, beyond, tau_r, state, steps=TELEMETRY_BISECT_STEPS).v
+    surge = _stages(p, beyond, tau_w, tau_r, state, steps=TELEMETRY_BISECT_STEPS).u
+    return Wrench(tau_u=abs(surge), tau_w=abs(heave), tau_r=4.0 * p.thrust_max_n * p.lever_arm_m)
 
 
 # --------------------------------------------------------------------------------------
@@ -372,6 +535,7 @@ class AllocParamsQ:
     gamma_max: int  # Q9.22 [rad] γmax
     heave_over_surge: bool  # stage 3 order (see AllocParams)
     heave_slack: int  # Q8.23 [N] heave shortfall accepted before surge is given up
+    reversal_hold_ticks: int  # [ticks] the lower branch held while heave is short
 
 
 def quantize_params(
@@ -405,6 +569,7 @@ def quantize_params(
         gamma_max=round(p.ankle_limit_rad * (1 << GAMMA_FRAC_BITS)),
         heave_over_surge=p.heave_over_surge,
         heave_slack=round(p.heave_slack_n * one),
+        reversal_hold_ticks=p.reversal_hold_ticks,
     )
 
 
@@ -527,7 +692,8 @@ def allocate_q(
 ) -> AllocationQ:
     """Fixed-point twin of :func:`allocate`: integers in, integers out, no float.
 
-    τu, τw in Q(31-f).f [N] (f = ``q.force_frac_bits``), τr in Q(31-m).m [N·m]
+    One tick without memory (no reversal hold; C: ``tasr_allocate``). τu, τw in
+    Q(31-f).f [N] (f = ``q.force_frac_bits``), τr in Q(31-m).m [N·m]
     (m = ``q.moment_frac_bits``), int32. Returns F in Q8.23 [N], γ in Q9.22 [rad], the
     achieved τ in the input formats and the saturation flags; each flag set increments
     ``counters[index + SAT_SURGE | SAT_HEAVE | SAT_YAW]`` (sticky, qmath convention) when
@@ -535,6 +701,41 @@ def allocate_q(
     outside ``counters`` raises :class:`~firmware_py.errors.QFormatError` (a programming
     error).
     """
+    return _allocate_q(q, tau_u_q, tau_w_q, tau_r_q, state=None, counters=counters, index=index)[0]
+
+
+def allocate_step_q(
+    q: AllocParamsQ,
+    state: BranchState,
+    tau_u_q: int,
+    tau_w_q: int,
+    tau_r_q: int,
+    *,
+    counters: list[int] | None = None,
+    index: int = 0,
+) -> tuple[BranchState, AllocationQ]:
+    """Fixed-point twin of :func:`allocate_step`: the firmware's allocation, with the hold.
+
+    Formats, flags and counters as :func:`allocate_q`; returns the next state and the
+    allocation.
+    """
+    out, upper, contested = _allocate_q(
+        q, tau_u_q, tau_w_q, tau_r_q, state=state, counters=counters, index=index
+    )
+    return next_branch(q.reversal_hold_ticks, state, upper, contested), out
+
+
+def _allocate_q(
+    q: AllocParamsQ,
+    tau_u_q: int,
+    tau_w_q: int,
+    tau_r_q: int,
+    *,
+    state: BranchState | None,
+    counters: list[int] | None,
+    index: int,
+) -> tuple[AllocationQ, bool, bool]:
+    """The allocation, whether it ended on the upper branch, and whether the hold was asked."""
     if counters is not None:
         check_counter_block(counters, index, N_SAT_COUNTERS)
     ff = q.force_frac_bits
@@ -549,18 +750,30 @@ def allocate_q(
     v_cmd = q_neg(w_cmd)
     mu, s1 = abs(m), abs(u1)
     v_abs = abs(v_cmd)
-    sat_heave = False
+    hc2 = q.hc << 1
+    s_lower = max(0, hc2 - mu)  # the lower branch ends at |τu| = 2hc - |m|
+    # surge asked beyond the lower branch with more heave than its end gives: a reversal
     cap1 = _capacity_q(q, s1, mu)
     if v_abs <= cap1 + Q_TIE_LSB:  # a rounding shortfall is a tie
-        u, v = u1, v_cmd
+        s, v_ok = s1, v_abs
     elif q.heave_over_surge:  # stage 3: heave before surge
         s, v_ok = _surge_for_heave_q(q, s1, mu, v_abs)
-        sat_heave = v_ok < v_abs
-        u = s if u1 >= 0 else -s
-        v = v_ok if v_cmd >= 0 else -v_ok
     else:  # stage 3, the alternative: surge kept, heave clamped to what is left
-        u, v = u1, (cap1 if v_cmd >= 0 else -cap1)
-        sat_heave = True
+        s, v_ok = s1, cap1
+    # the reversal hold: surge would go to the upper branch (two jets reverse) while heave
+    # asks more than the lower branch's end gives
+    h_lower = _capacity_q(q, s_lower, mu)
+    contested = q.heave_over_surge and 0 < s_lower < s and v_abs > h_lower + Q_TIE_LSB
+    if contested and _hold_applies(q.reversal_hold_ticks, state):
+        if v_abs <= h_lower:
+            s_low, v_low = s_lower, v_abs
+        else:
+            s_low, v_low = _surge_for_heave_q(q, s_lower, mu, v_abs)
+        if v_low >= v_ok - Q_HOLD_TIE_LSB:  # held only where that costs no heave
+            s, v_ok = s_low, v_low
+    sat_heave = v_ok < v_abs
+    u = s if u1 >= 0 else -s
+    v = v_ok if v_cmd >= 0 else -v_ok
     a12 = _half_q(m - u)
     a34 = _half_q(m + u)
     cap12 = _pair_cap_q(q, a12)
@@ -593,4 +806,4 @@ def allocate_q(
             count_event(counters, index + SAT_HEAVE)
         if out.sat_yaw:
             count_event(counters, index + SAT_YAW)
-    return out
+    return out, abs(u) + mu > hc2, contested

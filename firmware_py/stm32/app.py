@@ -2,47 +2,80 @@
 
 Per tick (called every 20,000 µs by the timer interrupt, here by the scheduler):
 
-1. drain the UART (MAVLink 2 from the Jetson: reference stream, position fix, heartbeat,
+1. the tick's timing: a tick missed since the last one, the independent watchdog;
+2. drain the UART (MAVLink 2 from the Jetson: reference stream, position fix, heartbeat,
    COMMAND_LONG) and the CAN receive FIFO (IMU yaw, depth, node heartbeats); every bad frame
    is dropped and counted by the codecs' receivers;
-2. freshness of the four inputs (reference, position fix, yaw, depth): an input older than
-   its stale limit is counted; past its failsafe limit the firmware enters FAILSAFE;
-3. the state machine (below);
-4. in TRACKING, the control law (LESO ×3, outer loop, TD ×2, inner loop, allocation, PWM);
-   otherwise the failsafe outputs (ESCs neutral, servos holding the "H" pose);
-5. outputs: the 18 PWM channels to the timers (``PwmOutput``) and mirrored on CAN to the
+3. judge every new sample (:mod:`firmware_py.stm32.health`): not a number, range, rate,
+   innovation against the observer's prediction, stuck, depth against the fix's z; a
+   refused sample is counted and replaced by the prediction, a run of refusals loses the
+   input;
+4. commands (arm, disarm, mode), freshness of the four inputs (stale, lost), the nodes'
+   heartbeats, and the state machine (below);
+5. in TRACKING the control law on the reference; in DEGRADED the law holding depth and
+   heading on the inputs still healthy; otherwise the failsafe outputs (ESCs neutral,
+   servos holding the "H" pose);
+6. outputs: the 18 PWM channels to the timers (``PwmOutput``) and mirrored on CAN to the
    actuator node, the achieved τ frame (ideal-actuator rehearsal), the STM32 heartbeat,
-   and MAVLink telemetry at the rates of the telemetry profile.
+   MAVLink telemetry at the rates of the telemetry profile; then the watchdog is kicked.
 
-State machine::
+State machine (docs/firmware_app.md has every transition)::
 
-    BOOT ──arm (inputs fresh)──▶ ARMED ──reference fresh──▶ TRACKING
-      ▲                            │                          │
-      └────────── disarm ──────────┴──── input past its failsafe limit ──▶ FAILSAFE
-                                                                              │
-      BOOT ◀───────────────────────────── disarm ─────────────────────────────┘
+    BOOT ──arm (inputs healthy)──▶ ARMED ──reference fresh──▶ TRACKING
+      ▲                              │                          │ a sensor input lost
+      │                              │                          ▼
+      │                              │                       DEGRADED
+      │                              ▼                          │
+      └───────── disarm ──────── FAILSAFE ◀── reference lost, actuator node lost,
+                                              no depth source ──┘ (from any armed state)
 
-FAILSAFE is latched until a disarm: a link that comes back does not restart the thrusters
-by itself. An arm request is refused (COMMAND_ACK TEMPORARILY_REJECTED) while any input is
-stale, and while in FAILSAFE.
+FAILSAFE and DEGRADED are latched until a signed disarm; the watchdog resets to BOOT.
+Each detection is recorded once per onset (:attr:`FirmwareApp.detections`); other code
+reports its own through :meth:`FirmwareApp.detect`.
 """
 
 from __future__ import annotations
 
-import enum
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from firmware_py.signals import Measurement, Reference
+from firmware_py.errors import ParameterError
+from firmware_py.signals import CONTROL_PERIOD_US, Measurement, Reference
 from firmware_py.stm32.hal import Hal
+from firmware_py.stm32.health import (
+    CHECKS,
+    SENSOR_INPUTS,
+    SUBJECTS,
+    AgreeState,
+    Detection,
+    HealthParams,
+    HeartbeatState,
+    SampleState,
+    State,
+    StuckState,
+    TimingState,
+    agree_step,
+    heartbeat_faulty,
+    heartbeat_received,
+    heartbeat_silent,
+    missed_step,
+    refused_step,
+    sample_step,
+    stuck_step,
+    tick_end_step,
+    tick_start_step,
+)
+from firmware_py.stm32.prediction import Prediction, predict, rest_channels
 from firmware_py.stm32.pwm import PwmParams, failsafe_frame
 from firmware_py.tick import TickFirmware, TickResult
 from protocols import budget
-from protocols.can_codec import CanReceiver, CanTransmitter
+from protocols.can_codec import CanReceiver, CanTransmitter, acceptance_filters, load_database
+from protocols.frames import CanFrame
 from protocols.mavlink_codec import (
+    DEFAULT_INITIAL_TIMESTAMP,
     JETSON_COMPONENT_ID,
     MavlinkEncoder,
     MavlinkReceiver,
@@ -70,29 +103,89 @@ from protocols.mavlink_world import (
     servo_outputs_from_pulses,
     sys_status_from_health,
 )
+from protocols.secoc import DEFAULT_PWM_KEY, PwmAuthenticator
+from protocols.signing_time import STORAGE_KEY, SigningClock, decode_stored, encode_stored
 
 PWM_CHANNELS = 18
 YAW_LSB_RAD = 1e-4  # [rad] IMU_YAW.Yaw raw unit (DBC)
 DEPTH_LSB_M = 1e-3  # [m] DEPTH.Depth raw unit (DBC)
+MM_PER_M = 1000  # [mm/m] positions are judged in mm
 TAU_FORCE_LSB_N = 2.0**-12  # [N] TAU_ACHIEVED.TauU raw unit (DBC)
 TAU_HEAVE_LSB_N = 2.0**-16  # [N] TAU_ACHIEVED.TauW raw unit (DBC)
 TAU_MOMENT_LSB_NM = 2.0**-15  # [N·m] TAU_ACHIEVED.TauR raw unit (DBC)
 HEARTBEAT_PERIOD_TICKS = 5  # 100 ms STM32 CAN heartbeat
 MODE_TRACKING = 1  # custom_mode: follow the reference stream (the only flight mode)
-
-
-class State(enum.IntEnum):
-    """Firmware states (the DBC's STM32_HB.State and HEARTBEAT.custom_mode use them)."""
-
-    BOOT = 0
-    ARMED = 1
-    TRACKING = 2
-    FAILSAFE = 3
-
+FAULT_FLAG_STALE = 0x01  # STM32_HB.FaultFlags bit 0: an input stale
+FAULT_FLAG_SATURATED = 0x04  # bit 2: output saturated
+FAULT_FLAG_FAULT = 0x08  # bit 3: a sensor or actuator fault (an input or node lost)
 
 INPUTS = ("reference", "fix", "yaw", "depth")
 # STM32_HB.State of the DBC: 0 boot, 1 operational, 2 safe (outputs neutral), 3 fault
-NODE_STATE = {State.BOOT: 0, State.ARMED: 1, State.TRACKING: 1, State.FAILSAFE: 2}
+NODE_STATE = {
+    State.BOOT: 0,
+    State.ARMED: 1,
+    State.TRACKING: 1,
+    State.FAILSAFE: 2,
+    State.DEGRADED: 3,  # operating on the inputs still healthy
+}
+ARMED_STATES = (State.ARMED, State.TRACKING, State.DEGRADED)
+CONTROL_STATES = (State.TRACKING, State.DEGRADED)
+# heartbeat messages of the CAN nodes → the node; the input a sensor node measures
+NODE_HEARTBEATS = {"ACT_HB": "act", "IMU_HB": "imu", "DEPTH_HB": "depth_node"}
+NODE_INPUT = {"imu": "yaw", "depth_node": "depth"}
+# the sensor frames and their value signal: a dropped frame is looked at for its marker
+SENSOR_FRAMES = {"IMU_YAW": ("yaw", "Yaw"), "DEPTH": ("depth", "Depth")}
+# MAVLink messages of the inputs (a drop for a bad value is a refused sample)
+UART_INPUTS = {"VISION_POSITION_ESTIMATE": "fix", "SET_POSITION_TARGET_LOCAL_NED": "reference"}
+UART_DROP_CHECK = {"non_finite": "nan", "out_of_range": "range"}
+# frames the signing rules refuse: the check that reports them (docs/icd.md, Signing)
+UART_LINK_CHECK = {
+    "bad_signature": "auth",
+    "unsigned": "auth",
+    "overlap": "auth",
+    "replayed": "replay",
+    "future": "future",
+}
+# CAN frames the receive rules refuse as not new, or that the acceptance filter should have
+# kept out: the check, and the subject of each message
+CAN_LINK_CHECK = {
+    "counter_conflict": "counter",
+    "replayed": "counter",
+    "filtered": "filter",
+    "unknown_id": "filter",
+}
+CAN_SUBJECT = {
+    "IMU_YAW": "yaw",
+    "DEPTH": "depth",
+    "ACT_HB": "act",
+    "IMU_HB": "imu",
+    "DEPTH_HB": "depth_node",
+}
+CAN_RX_MESSAGES = ("IMU_YAW", "DEPTH", "ACT_HB", "IMU_HB", "DEPTH_HB")  # the filter's ids
+NV_WRITE_PERIOD_US = 10_000_000  # [µs] the signing time is stored this often (≤ 1 min)
+ACT_FLAG_AUTH_FAILED = 0x10  # ACT_HB FaultFlags bit 4: it refused unauthenticated commands
+# what each check does beyond recording it (docs/firmware_app.md, "Faults")
+REACTIONS: dict[str, str] = {
+    "nan": "refuse",
+    "range": "refuse",
+    "rate": "refuse",
+    "innovation": "refuse",
+    "future": "refuse",
+    "stuck": "lose",
+    "cross_check": "lose",
+    "lost": "lose",
+    "stale": "record",
+    "heartbeat": "node",
+    "overrun": "record",
+    "watchdog": "reset",
+    "reset": "record",
+    "cleared": "record",
+    "auth": "record",
+    "replay": "record",
+    "counter": "record",
+    "filter": "record",
+}
+assert set(REACTIONS) == set(CHECKS)
 
 
 @dataclass(frozen=True, slots=True)
@@ -101,12 +194,17 @@ class AppConfig:
 
     # [µs] an input older than this is counted stale
     stale_us: tuple[int, int, int, int] = (40_000, 60_000, 40_000, 40_000)
-    # [µs] an input older than this while armed sends the firmware to FAILSAFE
+    # [µs] an input older than this is lost: the reference sends the firmware to FAILSAFE,
+    # a sensor input to DEGRADED
     failsafe_us: tuple[int, int, int, int] = (200_000, 500_000, 200_000, 200_000)
     boot_grace_us: int = 500_000  # [µs] inputs missing at boot are not counted stale before
     telemetry_profile: str = budget.DEFAULT_PROFILE
     signing: SigningConfig | None = field(default_factory=SigningConfig)
     send_tau_frame: bool = False  # ideal-actuator rehearsal: the plant applies τ directly
+    health: HealthParams = field(default_factory=HealthParams)
+    # [10 µs since 2015-01-01] the RTC at t = 0: the session's start (signing time)
+    session_start: int = DEFAULT_INITIAL_TIMESTAMP
+    pwm_key: bytes = DEFAULT_PWM_KEY  # the PWM frames' MAC key (SecOC key id 1)
 
 
 @dataclass
@@ -116,11 +214,18 @@ class AppCounters:
     ticks: int = 0
     stale: dict[str, int] = field(default_factory=lambda: dict.fromkeys(INPUTS, 0))
     failsafe_entries: int = 0
+    degraded_entries: int = 0
     arm_refused: int = 0
     commands: int = 0
     saturated_ticks: int = 0
     uart_tx_dropped: int = 0
     can_tx_dropped: int = 0
+    refused: dict[str, int] = field(default_factory=lambda: dict.fromkeys(INPUTS, 0))
+    overruns: int = 0
+    watchdog_resets: int = 0
+    detections: int = 0
+    # telemetry fields saturated at their wire limits, per MAVLink message (the encoder's)
+    telemetry_saturated: dict[str, int] = field(default_factory=dict)
 
 
 @dataclass(frozen=True, slots=True)
@@ -136,6 +241,7 @@ class TickReport:
     pulses_us: tuple[int, ...]
     uart_rx_bytes: int
     can_rx_frames: int
+    detections: tuple[Detection, ...] = ()  # recorded during this tick
 
 
 # The failsafe frame of the default PWM map: a const table in flash (an immutable tuple).
@@ -163,6 +269,35 @@ def reference_from_wire(msg: PositionTargetLocalNed) -> Reference:
     )  # fmt: skip
 
 
+def hold_reference(t_us: int, x: float, y: float, z: float, theta: float) -> Reference:
+    """The reference of DEGRADED: stay at (x, y) — the position in use, so no surge is
+    asked — at depth z and heading θ, every rate and acceleration zero."""
+    return Reference(
+        t_us, x, y, z, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, theta, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    )
+
+
+def _mm(value: float) -> int | None:
+    """A position [m] in whole mm at the HAL edge (C: ``isfinite`` then ``lroundf``)."""
+    return round(value * MM_PER_M) if math.isfinite(value) else None
+
+
+def _wrap_pi(angle: float) -> float:
+    w = math.remainder(angle, 2.0 * math.pi)
+    return math.pi if w == -math.pi else w
+
+
+@dataclass(slots=True)
+class _Pending:
+    """The newest sample of an input drained this tick (None value: refused by the decoder,
+    ``check`` says why)."""
+
+    t_us: int
+    value: tuple[int, ...] | None
+    check: str = "nan"
+    fix: tuple[float, float, float] | None = None  # the fix as it came [m]: x, y, z
+
+
 class FirmwareApp:
     """The STM32 application (static state in the C firmware; one instance here)."""
 
@@ -175,12 +310,42 @@ class FirmwareApp:
         self.clock, self.uart, self.can, self.pwm = hal.clock, hal.uart, hal.can, hal.pwm
         self.control_factory = control_factory
         self.config = config if config is not None else AppConfig()
+        self.limits = self.config.health
+        # signing time: the RTC (backup domain, it survives a reset), never behind the
+        # timestamp kept in the persistent storage
+        self.nv = hal.nv
+        boot_us = self.clock.micros()
+        stored = decode_stored(self.nv.read(STORAGE_KEY)) if self.nv is not None else None
+        self.signing_clock = SigningClock(self.config.session_start, stored=stored, boot_us=boot_us)
+        self._stored_us = boot_us  # [µs] when the signing time was last stored
         key = self.config.signing.key if self.config.signing is not None else None
-        self.rx: MavlinkReceiver = stm32_receiver(key=key)
+        self.rx: MavlinkReceiver = stm32_receiver(key=key, clock=self.signing_clock)
+        self.rx.add_drop_listener(self._on_uart_drop)
+        self.rx.add_drop_listener(self._on_link_refusal)
         signed = None if self.config.signing is not None else ()  # signing off: sign nothing
-        self.tx: MavlinkEncoder = stm32_encoder(signing=self.config.signing, signed_messages=signed)
-        self.can_rx = CanReceiver(accept=("IMU_YAW", "DEPTH", "ACT_HB", "IMU_HB", "DEPTH_HB"))
+        self.tx: MavlinkEncoder = stm32_encoder(
+            signing=self.config.signing,
+            signed_messages=signed,
+            saturate=True,
+            clock=self.signing_clock,
+        )
+        self.pwm_auth = PwmAuthenticator(self.signing_clock, self.config.pwm_key)
+        self.can.set_filters(acceptance_filters(CAN_RX_MESSAGES))  # the hardware filter banks
+        self.can_rx = CanReceiver(accept=CAN_RX_MESSAGES)
+        self.can_rx.add_drop_listener(self._on_can_refusal)
         self.can_tx = CanTransmitter()
+        db = load_database()
+        # per sensor frame id: (message, input, its value signal's index, invalid markers)
+        self._sensor_frames: dict[int, tuple[str, str, int, tuple[int, int]]] = {}
+        for message, (name, signal) in SENSOR_FRAMES.items():
+            layout = db.message(message)
+            sig = layout.signal(signal)
+            top = 1 << (sig.length - 1)  # the signal's raw type extremes mark "no reading"
+            self._sensor_frames[layout.frame_id] = (
+                message, name, layout.signal_names.index(signal), (top - 1, -top),
+            )  # fmt: skip
+        self._layouts = {fid: db.message(v[0]) for fid, v in self._sensor_frames.items()}
+        self._range_drops = dict.fromkeys(SENSOR_FRAMES, 0)
         # the telemetry schedule, fixed at start-up (a const table in the C firmware)
         self.schedule = tuple(
             e
@@ -191,44 +356,190 @@ class FirmwareApp:
         self._telemetry_table = tuple(
             (e.key, e.event, e.period_ticks, e.phase_tick) for e in self.schedule
         )
-        self.state = State.BOOT
         self.counters = AppCounters()
+        self.counters.telemetry_saturated = self.tx.saturated
+        self.detections: list[Detection] = []
+        self._tick_detections: list[Detection] = []
+        self._seen: dict[tuple[str, str], int] = {}  # (check, subject) → last tick it fired
+        self.timing = TimingState()
+        self._booted = False  # the first tick has run
+        self._origin_us = 0  # [µs] the boot the grace periods count from (a reset moves it)
+        self.tick_index = 0
+        self._cold_start()
+
+    def _cold_start(self) -> None:
+        """Everything RAM holds, as after a power-up or a reset."""
+        self.state = State.BOOT
         self.control: TickFirmware | None = None
         self.last_result: TickResult | None = None
         self.pulses: tuple[int, ...] = failsafe_pulses()
         self.pending_acks: list[CommandAck] = []
         self.pending_commands: list[tuple[CommandLong, int, int]] = []
-        # newest inputs and their times [µs] (measurement time where the wire carries it)
+        # newest accepted inputs and their times [µs] (measurement time where the wire has it)
         self.refs: list[Reference] = []  # up to two: the Jetson sends one tick ahead
         self.ref_rx_us: int | None = None
         self.fix: tuple[float, float] | None = None
+        self.fix_z: float | None = None  # [m] the fix's z (z up): the depth's cross-check
         self.fix_us: int | None = None
         self.yaw: float | None = None
         self.yaw_us: int | None = None
         self.z: float | None = None
         self.z_us: int | None = None
         self.jetson_hb_us: int | None = None
-        self.tick_index = 0
+        # health of each input and node
+        self.samples: dict[str, SampleState] = {n: SampleState() for n in INPUTS}
+        self.stuck = {"fix": StuckState(), "yaw": StuckState(), "depth": StuckState()}
+        self.depth_fix = AgreeState()
+        self.lost: dict[str, bool] = dict.fromkeys(SENSOR_INPUTS, False)
+        self.ref_lost = False
+        self.heartbeats: dict[str, HeartbeatState] = {
+            n: HeartbeatState() for n in (*NODE_HEARTBEATS.values(), "jetson")
+        }
+        self.node_bad: dict[str, bool] = dict.fromkeys(self.heartbeats, False)
+        self.hold: tuple[float, float] | None = None  # DEGRADED: (z [m], θ [rad]) held
+        self._pending: dict[str, _Pending | None] = dict.fromkeys(INPUTS)
+        self._accepted: dict[str, bool] = dict.fromkeys(INPUTS, False)  # this tick
+        self._meas_xy: tuple[float, float] | None = None  # the position the law used
+
+    # --- detections ----------------------------------------------------------------------
+
+    def detect(self, check: str, subject: str) -> Detection | None:
+        """Report that ``check`` fired for ``subject`` now; apply the documented reaction.
+
+        The Detection is recorded once per onset: a check that fires again in the next tick
+        continues the same onset. Returns the Detection when one was recorded. The
+        reactions (docs/firmware_app.md): "refuse" checks only record here (the sample is
+        refused where it is judged), "lose" checks lose the input (DEGRADED or FAILSAFE
+        while armed), "heartbeat" on the actuator node sends an armed firmware to FAILSAFE,
+        "watchdog" resets to BOOT; the others record and count.
+        """
+        if check not in REACTIONS:
+            raise ParameterError("check", check, f"one of {CHECKS}")
+        if subject not in SUBJECTS:
+            raise ParameterError("subject", subject, f"one of {SUBJECTS}")
+        now = self.clock.micros()
+        reaction = REACTIONS[check]
+        if reaction == "lose":
+            if subject == "reference":
+                self.ref_lost = True
+            elif subject in self.lost:
+                self.lost[subject] = True
+                # cleared only by a new run of accepted samples (in BOOT)
+                self.samples[subject] = replace(self.samples[subject], accepted_run=0)
+            self._update_state(now)
+        elif reaction == "node" and subject == "act":
+            self.node_bad["act"] = True
+            self._update_state(now)
+        elif reaction == "reset":
+            self._reset(now)
+        key = (check, subject)
+        last = self._seen.get(key)
+        self._seen[key] = self.tick_index
+        if last is not None and last >= self.tick_index - 1:
+            return None
+        d = Detection(now, check, subject, self.state)
+        self.detections.append(d)
+        self._tick_detections.append(d)
+        self.counters.detections += 1
+        return d
+
+    def _reset(self, now: int) -> None:
+        """The watchdog's reset: RAM is lost, the firmware boots again (counters are kept:
+        the C firmware keeps them and the reset cause in backup registers)."""
+        self.counters.watchdog_resets += 1
+        self._cold_start()
+        self._origin_us = now
 
     # --- inputs --------------------------------------------------------------------------
 
+    def _on_uart_drop(self, kind: str, name: str) -> None:
+        """The receiver dropped a frame: a bad value in an input's message is its sample,
+        refused."""
+        check = UART_DROP_CHECK.get(kind)
+        subject = UART_INPUTS.get(name)
+        if check is None or subject is None:
+            return
+        if subject == "fix":
+            self._pending["fix"] = _Pending(self.clock.micros(), None, check)
+        else:
+            self._refuse_now("reference", check)  # references are judged as they arrive
+
+    def _refuse_now(self, name: str, check: str) -> None:
+        """A sample refused as it arrives (not kept for the tick's judgement)."""
+        self.samples[name] = refused_step(self.samples[name])
+        self.counters.refused[name] += 1
+        if not self.lost.get(name, False):
+            self.detect(check, name)
+
+    def _on_link_refusal(self, kind: str, name: str) -> None:
+        """The signing rules refused a frame (forged, replayed, from the future)."""
+        check = UART_LINK_CHECK.get(kind)
+        if check is not None:
+            self.detect(check, UART_INPUTS.get(name, "jetson"))
+
+    def _on_can_refusal(self, kind: str, name: str, t_us: int) -> None:
+        """The CAN receive rules refused a frame as not new (a second sender, a replay),
+        or one got past the acceptance filter."""
+        check = CAN_LINK_CHECK.get(kind)
+        if check is not None:
+            self.detect(check, CAN_SUBJECT.get(name, "stm32"))
+
+    def store_signing_time(self) -> None:
+        """Write the signing time to the persistent storage (no storage: nothing)."""
+        if self.nv is not None:
+            now = self.clock.micros()
+            self.nv.write(STORAGE_KEY, encode_stored(self.signing_clock.stored_value(now)))
+            self._stored_us = now
+
+    def shutdown(self) -> None:
+        """An orderly stop (power-down): the signing time is stored."""
+        self.store_signing_time()
+
     def _drain_uart(self, now: int) -> int:
         data = self.uart.read()
-        for rec in self.rx.feed(data):
+        for rec in self.rx.feed(data, now):
             msg = rec.message
             if isinstance(msg, PositionTargetLocalNed):
-                self.refs = [*self.refs[-1:], reference_from_wire(msg)]
-                self.ref_rx_us = now
+                self._reference_in(now, reference_from_wire(msg))
             elif isinstance(msg, VisionPositionEstimate):
                 fix = fix_from_vision_position(msg)
-                if self.fix_us is None or fix.t_us >= self.fix_us:
-                    self.fix, self.fix_us = (fix.x, fix.y), fix.t_us
+                if fix.t_us > now + self.limits.fix.future_us:
+                    self._refuse_now("fix", "future")  # it must not hide the fixes after it
+                elif self.fix_us is None or fix.t_us >= self.fix_us:
+                    x, y = _mm(fix.x), _mm(fix.y)
+                    value = None if x is None or y is None else (x, y)
+                    xyz = (fix.x, fix.y, fix.z)
+                    self._pending["fix"] = _Pending(fix.t_us, value, "nan", xyz)
             elif isinstance(msg, Heartbeat):
                 self.jetson_hb_us = now
+                self.heartbeats["jetson"] = HeartbeatState(now)
             elif isinstance(msg, CommandLong):
                 # handled after every input of this tick is in (an arm checks freshness)
                 self.pending_commands.append((msg, rec.system_id, rec.component_id))
         return len(data)
+
+    def _reference_in(self, now: int, ref: Reference) -> None:
+        x, y, z = _mm(ref.x), _mm(ref.y), _mm(ref.z)
+        value = None if x is None or y is None or z is None else (x, y, z)
+        if value is not None and not all(
+            math.isfinite(v) for v in (ref.theta, ref.u, ref.r, ref.w, ref.u_dot, ref.w_dot)
+        ):
+            value = None
+        s, verdict = sample_step(
+            self.limits.reference,
+            self.samples["reference"],
+            value,
+            t_us=ref.t_us,
+            now_us=now,
+            predicted=None,
+        )
+        self.samples["reference"] = s
+        if verdict is not None:
+            self.counters.refused["reference"] += 1
+            self.detect(verdict, "reference")
+            return
+        self.refs = [*self.refs[-1:], ref]
+        self.ref_rx_us = now
 
     def _drain_can(self) -> int:
         n = 0
@@ -236,13 +547,35 @@ class FirmwareApp:
             n += 1
             d = self.can_rx.feed(frame)
             if d is None:
+                self._dropped_can(frame)
                 continue
             if d.name == "IMU_YAW":
-                # HAL edge: raw counts → rad (the fixed-point law converts to its Q format)
-                self.yaw, self.yaw_us = d.raw["Yaw"] * YAW_LSB_RAD, d.timestamp_us
+                self._pending["yaw"] = _Pending(d.timestamp_us, (d.raw["Yaw"],))
             elif d.name == "DEPTH":
-                self.z, self.z_us = -d.raw["Depth"] * DEPTH_LSB_M, d.timestamp_us
+                self._pending["depth"] = _Pending(d.timestamp_us, (d.raw["Depth"],))
+            else:
+                node = NODE_HEARTBEATS[d.name]
+                self.heartbeats[node] = heartbeat_received(
+                    self.heartbeats[node], d.timestamp_us, d.raw["State"], d.raw["FaultFlags"]
+                )
+                if node == "act" and d.raw["FaultFlags"] & ACT_FLAG_AUTH_FAILED:
+                    self.detect("auth", "act")  # it refused commands not from us
         return n
+
+    def _dropped_can(self, frame: CanFrame) -> None:
+        """A sensor frame with a valid E2E but a value outside its field: the node's invalid
+        marker (no reading: "nan") or an out-of-range value ("range")."""
+        entry = self._sensor_frames.get(frame.arbitration_id)
+        if entry is None:
+            return
+        message, name, index, markers = entry
+        out = self.can_rx.counters(message).out_of_range
+        if out == self._range_drops[message]:
+            return  # dropped for its DLC, CRC or counter: a link fault, not a reading
+        self._range_drops[message] = out
+        raw = self._layouts[frame.arbitration_id].unpack(frame.data)[index]
+        check = "nan" if raw in markers else "range"
+        self._pending[name] = _Pending(frame.timestamp_us, None, check)
 
     def _ages(self, now: int) -> tuple[int | None, int | None, int | None, int | None]:
         # the reference in use: how far behind now its validity time is (the Jetson sends each
@@ -260,32 +593,210 @@ class FirmwareApp:
         due = [r for r in self.refs if r.t_us <= now]
         return due[-1] if due else (self.refs[0] if self.refs else None)
 
+    # --- judging the samples -------------------------------------------------------------
+
+    def _judge(self, name: str, now: int, predicted: tuple[int, ...] | None) -> bool:
+        """Judge this tick's newest sample of ``name``; True when one was accepted."""
+        pending = self._pending[name]
+        self._pending[name] = None
+        s = self.samples[name]
+        if pending is None:
+            self.samples[name] = missed_step(s)
+            return False
+        lim = getattr(self.limits, name)
+        verdict: str | None
+        if pending.value is None:  # refused by its decoder
+            s, verdict = refused_step(s), pending.check
+        else:
+            s, verdict = sample_step(
+                lim, s, pending.value, t_us=pending.t_us, now_us=now, predicted=predicted
+            )
+        self.samples[name] = s
+        if verdict is None:
+            return True
+        self.counters.refused[name] += 1
+        if self.lost[name]:
+            return False  # a lost input's refusals are counted, not reported again
+        self.detect(verdict, name)
+        if s.refused_run >= self.limits.refused_run_lost:
+            self.detect("lost", name)
+        return False
+
+    def _judge_inputs(self, now: int) -> Prediction | None:
+        """Judge every new sample against the observer's prediction; store the accepted."""
+        pred = predict(self.control) if self.state in CONTROL_STATES else None
+        ref = self._current_reference(now)
+        tracking = self.state is State.TRACKING and ref is not None
+        # the fix (x, y in mm) against the last position advanced by the surge observer
+        fix_pending = self._pending["fix"]
+        # (not while the surge channel is at rest in DEGRADED: it predicts no motion then)
+        surge_rests = self.state is State.DEGRADED and (self.lost["fix"] or self.lost["yaw"])
+        px, py = (None, None) if pred is None or surge_rests else (_mm(pred.x), _mm(pred.y))
+        ok = self._judge("fix", now, (px, py) if px is not None and py is not None else None)
+        if ok and fix_pending is not None and fix_pending.fix is not None:
+            x, y, z = fix_pending.fix  # the values as they came (judged in mm)
+            self.fix, self.fix_z, self.fix_us = (x, y), z, fix_pending.t_us
+            assert fix_pending.value is not None
+            expected = round(abs(ref.u) * CONTROL_PERIOD_US * 1e-6 * MM_PER_M) if ref else 0
+            self._stuck("fix", fix_pending.value, expected if tracking else 0)
+        self._accepted["fix"] = ok
+        # the yaw (1e-4 rad) against the yaw observer's θ̂, wrapped
+        yaw_pending = self._pending["yaw"]
+        p_yaw = None if pred is None else (round(_wrap_pi(pred.theta) / YAW_LSB_RAD),)
+        ok = self._judge("yaw", now, p_yaw)
+        if ok and yaw_pending is not None and yaw_pending.value is not None:
+            raw = yaw_pending.value[0]
+            self.yaw, self.yaw_us = raw * YAW_LSB_RAD, yaw_pending.t_us
+            expected = round(abs(ref.r) * CONTROL_PERIOD_US * 1e-6 / YAW_LSB_RAD) if ref else 0
+            self._stuck("yaw", (raw,), expected if tracking else 0)
+        self._accepted["yaw"] = ok
+        # the depth (mm, positive down) against the heave observer's ẑ, and the fix's z
+        depth_pending = self._pending["depth"]
+        p_depth = None if pred is None else (round(-pred.z / DEPTH_LSB_M),)
+        ok = self._judge("depth", now, p_depth)
+        if ok and depth_pending is not None and depth_pending.value is not None:
+            raw = depth_pending.value[0]
+            self.z, self.z_us = -raw * DEPTH_LSB_M, depth_pending.t_us
+            expected = round(abs(ref.w) * CONTROL_PERIOD_US * 1e-6 / DEPTH_LSB_M) if ref else 0
+            self._stuck("depth", (raw,), expected if tracking else 0)
+            fix_depth = None if self.fix_z is None else _mm(-self.fix_z)
+            fix_fresh = self.fix_us is not None and now - self.fix_us <= self.config.stale_us[1]
+            if fix_depth is not None and fix_fresh and not self.lost["fix"]:
+                self.depth_fix, disagree = agree_step(
+                    self.limits.depth_fix, self.depth_fix, raw, fix_depth
+                )
+                if disagree and not self.lost["depth"]:
+                    self.detect("cross_check", "depth")
+        self._accepted["depth"] = ok
+        return pred
+
+    def _stuck(self, name: str, value: tuple[int, ...], expected: int) -> None:
+        """The stuck check of an accepted sample (``expected``: the reference's motion of
+        it since the last sample, in its raw unit; 0 when nothing asks it to move)."""
+        lim = getattr(self.limits, f"{name}_stuck")
+        self.stuck[name], stuck = stuck_step(lim, self.stuck[name], value, expected)
+        if stuck and not self.lost[name]:
+            self.detect("stuck", name)
+
+    def _clear_lost(self, ages: tuple[int | None, ...]) -> None:
+        """In BOOT, a lost input healthy again for a while is cleared (and reported)."""
+        for i, name in enumerate(SENSOR_INPUTS, 1):
+            age = ages[i]
+            if (
+                self.lost[name]
+                and self.samples[name].accepted_run >= self.limits.accepted_run_cleared
+                and age is not None
+                and age <= self.config.stale_us[i]
+            ):
+                self.lost[name] = False
+                self.detect("cleared", name)
+
+    # --- freshness, nodes, state ---------------------------------------------------------
+
+    def _watch_freshness(self, now: int, ages: tuple[int | None, ...]) -> None:
+        c = self.counters
+        counting = self.state is not State.BOOT or now >= self._grace_end()
+        for i, (name, age) in enumerate(zip(INPUTS, ages, strict=True)):
+            if name == "reference" and self.state is State.BOOT:
+                continue  # the reference stream only matters once armed
+            if not counting or (age is not None and age <= self.config.stale_us[i]):
+                if name == "reference":
+                    self.ref_lost = False
+                continue
+            c.stale[name] += 1
+            if name == "reference" and self.state not in ARMED_STATES:
+                continue  # FAILSAFE: the Jetson's silence is already answered
+            if self.lost.get(name, False):
+                continue  # a lost input's age is counted, not reported again
+            self.detect("stale", name)
+            if age is None or age > self.config.failsafe_us[i]:
+                if name == "reference":
+                    if self.state in CONTROL_STATES:
+                        self.detect("lost", "reference")
+                elif not self.lost[name]:
+                    self.detect("lost", name)
+
+    def _grace_end(self) -> int:
+        return self._origin_us + self.config.boot_grace_us
+
+    def _watch_nodes(self, now: int) -> None:
+        lim = self.limits
+        for node, hb in self.heartbeats.items():
+            timeout = lim.node_heartbeat_timeout_us
+            if node == "jetson":
+                timeout = lim.jetson_heartbeat_timeout_us
+            silent = heartbeat_silent(hb, now, timeout, self._origin_us)
+            silent = silent and now >= self._grace_end()
+            faulty = heartbeat_faulty(hb, lim.act_safe_heartbeats if node == "act" else 0)
+            bad = silent or faulty
+            if bad:
+                self.detect("heartbeat", node)
+                sensor = NODE_INPUT.get(node)
+                if faulty and sensor is not None and not self.lost[sensor]:
+                    self.detect("lost", sensor)  # the node says its sensor failed
+            elif self.node_bad[node]:
+                self.detect("cleared", node)
+            self.node_bad[node] = bad
+
+    def _update_state(self, now: int) -> None:
+        """The state machine's fault transitions (docs/firmware_app.md)."""
+        if self.state not in ARMED_STATES:
+            return
+        depth_source = not self.lost["depth"] or not self.lost["fix"]
+        any_lost = any(self.lost.values())
+        if (
+            self.node_bad["act"]
+            or (self.state in CONTROL_STATES and self.ref_lost)
+            or not depth_source
+            or (self.state is State.ARMED and any_lost)
+        ):
+            self.state = State.FAILSAFE
+            self.control = None
+            self.hold = None
+            self.counters.failsafe_entries += 1
+        elif self.state is State.TRACKING and any_lost:
+            self.state = State.DEGRADED
+            self.counters.degraded_entries += 1
+            ref = self._current_reference(now)
+            z = ref.z if ref is not None else (self.z or 0.0)
+            theta = ref.theta if ref is not None else (self.yaw or 0.0)
+            self.hold = (z, theta)
+
     # --- commands ------------------------------------------------------------------------
 
-    def _inputs_fresh(self, ages: tuple[int | None, ...]) -> bool:
-        # the reference stream may start after arming: fix, yaw and depth must be fresh
-        return all(
-            a is not None and a <= lim
-            for a, lim in zip(ages[1:], self.config.stale_us[1:], strict=True)
-        )
+    def _inputs_healthy(self, ages: tuple[int | None, ...]) -> bool:
+        # the reference stream may start after arming: fix, yaw and depth must be fresh,
+        # not lost and their last sample accepted; the actuator node heard and well
+        for i, name in enumerate(SENSOR_INPUTS, 1):
+            age = ages[i]
+            if age is None or age > self.config.stale_us[i] or self.lost[name]:
+                return False
+            if self.samples[name].refused_run:
+                return False
+        return self.heartbeats["act"].last_us is not None and not self.node_bad["act"]
 
     def _command(self, cmd: CommandLong, sysid: int, compid: int) -> None:
         self.counters.commands += 1
         result = mavlink2.MAV_RESULT_UNSUPPORTED
+        param2 = 0
         arm = cmd.arm_request
         mode = cmd.mode_request
         if arm is True:
-            if self.state is State.BOOT and self._inputs_fresh(self._ages(self.clock.micros())):
+            if self.state is State.BOOT and self._inputs_healthy(self._ages(self.clock.micros())):
                 self.state = State.ARMED
                 result = mavlink2.MAV_RESULT_ACCEPTED
-            elif self.state in (State.ARMED, State.TRACKING):
+            elif self.state in ARMED_STATES:
                 result = mavlink2.MAV_RESULT_ACCEPTED  # already armed
             else:
                 self.counters.arm_refused += 1
                 result = mavlink2.MAV_RESULT_TEMPORARILY_REJECTED
+                param2 = int(self.state)  # FAILSAFE: disarm first; BOOT: inputs not healthy
         elif arm is False:
             self.state = State.BOOT
             self.control = None
+            self.hold = None
+            self.ref_lost = False
+            self.samples["reference"] = SampleState()  # a new reference stream may start
             result = mavlink2.MAV_RESULT_ACCEPTED
         elif mode is not None:
             result = (
@@ -293,85 +804,154 @@ class FirmwareApp:
                 if mode == MODE_TRACKING
                 else mavlink2.MAV_RESULT_DENIED
             )
-        self.pending_acks.append(CommandAck(cmd.command, result, sysid, compid))
+        self.pending_acks.append(
+            CommandAck(cmd.command, result, sysid, compid, result_param2=param2)
+        )
 
     # --- the tick ------------------------------------------------------------------------
 
     def tick(self) -> TickReport:
         """One 20 ms control tick."""
         now = self.clock.micros()
+        self._start_tick(now)
         n_uart = self._drain_uart(now)
         n_can = self._drain_can()
+        pred = self._judge_inputs(now)
         for cmd, sysid, compid in self.pending_commands:
             self._command(cmd, sysid, compid)
         self.pending_commands.clear()
         ages = self._ages(now)
-        c = self.counters
-        c.ticks += 1
-        counting = self.state is not State.BOOT or now >= self.config.boot_grace_us
-        for name, age, lim in zip(INPUTS, ages, self.config.stale_us, strict=True):
-            if name == "reference" and self.state is State.BOOT:
-                continue  # the reference stream only matters once armed
-            if counting and (age is None or age > lim):
-                c.stale[name] += 1
-        if self.state in (State.ARMED, State.TRACKING):
-            limits = self.config.failsafe_us
-            ref_needed = self.state is State.TRACKING
-            for i, (age, lim) in enumerate(zip(ages, limits, strict=True)):
-                if i == 0 and not ref_needed:
-                    continue
-                if age is None or age > lim:
-                    self.state = State.FAILSAFE
-                    self.control = None
-                    c.failsafe_entries += 1
-                    break
+        self.counters.ticks += 1
+        self._watch_freshness(now, ages)
+        self._watch_nodes(now)
+        if self.state is State.BOOT:
+            self._clear_lost(ages)
+        self._update_state(now)
         ref = self._current_reference(now)
         if self.state is State.ARMED and ages[0] is not None and ages[0] <= self.config.stale_us[0]:
             self.state = State.TRACKING
             self.control = self.control_factory()
+            pred = None  # a fresh law: no prediction yet
 
         meas: Measurement | None = None
         result: TickResult | None = None
-        if self.state is State.TRACKING and ref is not None and self.control is not None:
-            assert self.fix is not None and self.yaw is not None and self.z is not None
-            meas = Measurement(now, self.fix[0], self.fix[1], self.z, self.yaw)
-            result = self.control.tick(meas, ref)
+        law_ref = ref
+        if self.state in CONTROL_STATES and ref is not None and self.control is not None:
+            meas = self._measurement(now, pred)
+            degraded = self.state is State.DEGRADED and self.hold is not None
+            if degraded and self.hold is not None:
+                z_hold, theta_hold = self.hold
+                theta = pred.theta if self.lost["yaw"] and pred is not None else theta_hold
+                law_ref = hold_reference(now, meas.x, meas.y, z_hold, theta)
+                self._rest_lost_channels()
+            else:
+                law_ref = ref
+            result = self.control.tick(meas, law_ref)
+            if degraded:
+                self._rest_lost_channels()
             self.pulses = result.pulses_us if result.pulses_us is not None else failsafe_pulses()
             o = result.control
             if o.tau_u != o.tau_u_cmd or o.tau_w != o.tau_w_cmd or o.tau_r != o.tau_r_cmd:
-                c.saturated_ticks += 1
+                self.counters.saturated_ticks += 1
+            self._meas_xy = (meas.x, meas.y)
         else:
             self.pulses = failsafe_pulses()
+            self._meas_xy = None
         self.last_result = result
         self._outputs(now, result)
+        self._end_tick(now)
+        if now - self._stored_us >= NV_WRITE_PERIOD_US:
+            self.store_signing_time()
         self.tick_index += 1
-        return TickReport(now, self.state, ages, meas, ref, result, self.pulses, n_uart, n_can)
+        detections, self._tick_detections = tuple(self._tick_detections), []  # this tick's
+        return TickReport(
+            now, self.state, ages, meas, law_ref, result, self.pulses, n_uart, n_can, detections,
+        )  # fmt: skip
+
+    def _rest_lost_channels(self) -> None:
+        """DEGRADED: the observer channels of the lost inputs at rest, so the law commands
+        no surge without the fix or the heading, and no yaw moment without the heading."""
+        yaw_lost = self.lost["yaw"]
+        rest_channels(self.control, surge=self.lost["fix"] or yaw_lost, yaw=yaw_lost)
+
+    def _measurement(self, now: int, pred: Prediction | None) -> Measurement:
+        """This tick's measurement for the law: each accepted new sample, else the
+        observer's prediction (a refused, missing or lost input), else the last sample.
+        Without the heading the position is not used either (it enters in the body frame)."""
+        acc, lost = self._accepted, self.lost
+        assert self.fix is not None and self.yaw is not None and self.z is not None
+        if acc["fix"] and not lost["fix"] and not lost["yaw"]:
+            x, y = self.fix
+        elif pred is not None:
+            x, y = pred.x, pred.y
+        else:
+            x, y = self.fix
+        if acc["yaw"] and not lost["yaw"]:
+            yaw = self.yaw
+        elif pred is not None:
+            yaw = _wrap_pi(pred.theta)
+        else:
+            yaw = self.yaw
+        if acc["depth"] and not lost["depth"]:
+            z = self.z
+        elif lost["depth"] and acc["fix"] and not lost["fix"] and self.fix_z is not None:
+            z = self.fix_z  # the fix's z stands in for a lost depth sensor
+        elif pred is not None:
+            z = pred.z
+        else:
+            z = self.z
+        return Measurement(now, x, y, z, yaw)
+
+    def _start_tick(self, now: int) -> None:
+        if not self._booted:
+            self._booted = True
+            if now > self.limits.reset_after_us:  # booted late in the run: after a reset
+                self._origin_us = now
+                self.detect("reset", "stm32")
+        self.timing, missed, expired = tick_start_step(self.limits.timing, self.timing, now)
+        if missed:
+            self.counters.overruns += 1
+            self.detect("overrun", "stm32")
+        if expired:
+            self.detect("watchdog", "stm32")
+
+    def _end_tick(self, start: int) -> None:
+        end = self.clock.micros()
+        self.timing, over = tick_end_step(self.limits.timing, self.timing, start, end)
+        if over:
+            self.counters.overruns += 1
+            self.detect("overrun", "stm32")
 
     # --- outputs -------------------------------------------------------------------------
 
-    def _can_send(self, name: str, raw: dict[str, int] | list[int]) -> None:
+    def _can_send(self, name: str, raw: dict[str, int] | list[int]) -> tuple[int, bytes]:
         fid, data = self.can_tx.frame(name, raw)
         if not self.can.send(fid, data):
             self.counters.can_tx_dropped += 1
+        return fid, data
 
     def _outputs(self, now: int, result: TickResult | None) -> None:
         for ch, p in enumerate(self.pulses):
             self.pwm.write(ch, p)
         self.pwm.push()
-        for fid, data in self.can_tx.pwm_frames(self.pulses):
+        commands = self.can_tx.pwm_frames(self.pulses)  # authenticated by PWM_AUTH below
+        for fid, data in commands:
             if not self.can.send(fid, data):
                 self.counters.can_tx_dropped += 1
         if self.config.send_tau_frame:
             if result is not None:
                 a = result.applied
                 raw = [
-                    round(a.tau_u / TAU_FORCE_LSB_N),
-                    round(a.tau_w / TAU_HEAVE_LSB_N),
-                    round(a.tau_r / TAU_MOMENT_LSB_NM),
+                    _sat(round(a.tau_u / TAU_FORCE_LSB_N), 15),
+                    _sat(round(a.tau_w / TAU_HEAVE_LSB_N), 19),
+                    _sat(round(a.tau_r / TAU_MOMENT_LSB_NM), 15),
                 ]
             else:
                 raw = [0, 0, 0]
-            self._can_send("TAU_ACHIEVED", raw)
+            commands.append(self._can_send("TAU_ACHIEVED", raw))
+        # the tick's actuator commands, authenticated: the actuator node applies them only
+        # when this verifies (protocols.secoc)
+        self._can_send("PWM_AUTH", self.pwm_auth.auth_raw(commands, now))
         if self.tick_index % HEARTBEAT_PERIOD_TICKS == 0:
             self._can_send(
                 "STM32_HB",
@@ -383,10 +963,17 @@ class FirmwareApp:
             )
         self._telemetry(now, result)
 
+    def _faulted(self) -> bool:
+        return any(self.lost.values()) or self.node_bad["act"]
+
     def _fault_flags(self) -> int:
         ages = self._ages(self.clock.micros())
         stale = any(a is None or a > lim for a, lim in zip(ages, self.config.stale_us, strict=True))
-        return (1 if stale else 0) | (4 if self.counters.saturated_ticks else 0)
+        return (
+            (FAULT_FLAG_STALE if stale else 0)
+            | (FAULT_FLAG_SATURATED if self.counters.saturated_ticks else 0)
+            | (FAULT_FLAG_FAULT if self._faulted() else 0)
+        )
 
     def _telemetry(self, now: int, result: TickResult | None) -> None:
         k = self.tick_index
@@ -407,12 +994,13 @@ class FirmwareApp:
     def _encode(self, key: str, now: int, result: TickResult | None) -> list[bytes]:
         o = result.control if result is not None else None
         if key == budget.HEARTBEAT:
-            armed = self.state in (State.ARMED, State.TRACKING)
+            armed = self.state in ARMED_STATES
             status = {
                 State.BOOT: mavlink2.MAV_STATE_STANDBY,
                 State.ARMED: mavlink2.MAV_STATE_ACTIVE,
                 State.TRACKING: mavlink2.MAV_STATE_ACTIVE,
                 State.FAILSAFE: mavlink2.MAV_STATE_CRITICAL,
+                State.DEGRADED: mavlink2.MAV_STATE_CRITICAL,
             }[self.state]
             hb = Heartbeat(
                 type=mavlink2.MAV_TYPE_SUBMARINE,
@@ -428,12 +1016,12 @@ class FirmwareApp:
             r = o.z2r if o is not None else 0.0
             return [self.tx.encode(attitude_from_yaw(YawEstimate(now, theta, r)), now)]
         if key == budget.LOCAL_POSITION:
-            if o is None or self.fix is None:
+            if o is None or self._meas_xy is None:
                 return []
             est = StateEstimate(
                 now,
-                self.fix[0],
-                self.fix[1],
+                self._meas_xy[0],
+                self._meas_xy[1],
                 o.z1w,
                 o.z2u * math.cos(o.theta),
                 o.z2u * math.sin(o.theta),
@@ -455,12 +1043,19 @@ class FirmwareApp:
             return [self.tx.encode(sys_status_from_health(self.health()), now)]
         return []
 
+    def input_ok(self, name: str) -> bool:
+        """``name`` (fix, yaw, depth) fresh, not lost and its last sample accepted."""
+        i = INPUTS.index(name)
+        age = self._ages(self.clock.micros())[i]
+        return (
+            age is not None
+            and age <= self.config.stale_us[i]
+            and not self.lost[name]
+            and self.samples[name].refused_run == 0
+        )
+
     def health(self) -> HealthReport:
         """Health and fault counters as SYS_STATUS reports them."""
-        ages = self._ages(self.clock.micros())
-        fresh = [
-            a is not None and a <= lim for a, lim in zip(ages, self.config.stale_us, strict=True)
-        ]
         rxc = self.rx.counters
         return HealthReport(
             load_permille=0,
@@ -472,21 +1067,31 @@ class FirmwareApp:
             stale_inputs=sum(self.counters.stale.values()),
             saturations=self.counters.saturated_ticks,
             failsafe_entries=self.counters.failsafe_entries,
-            imu_ok=fresh[2],
-            depth_ok=fresh[3],
-            fix_ok=fresh[1],
-            actuators_ok=True,
-            control_enabled=self.state is State.TRACKING,
+            imu_ok=self.input_ok("yaw"),
+            depth_ok=self.input_ok("depth"),
+            fix_ok=self.input_ok("fix"),
+            actuators_ok=self.heartbeats["act"].last_us is not None and not self.node_bad["act"],
+            control_enabled=self.state in CONTROL_STATES,
         )
 
 
+def _sat(raw: int, bits: int) -> int:
+    """``raw`` saturated to a signed field of ``bits`` + 1 bits (the DBC's raw range)."""
+    top = (1 << bits) - 1
+    return max(-top - 1, min(top, raw))
+
+
 __all__ = [
+    "CHECKS",
     "JETSON_COMPONENT_ID",
+    "SUBJECTS",
     "AppConfig",
     "AppCounters",
+    "Detection",
     "FirmwareApp",
     "State",
     "TickReport",
     "failsafe_pulses",
+    "hold_reference",
     "reference_from_wire",
 ]

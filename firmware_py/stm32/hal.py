@@ -1,13 +1,14 @@
 """Hardware abstraction layer of the STM32 firmware: one small interface per boundary.
 
 The firmware app talks to the world only through these. ``hil_bridge`` provides an
-emulated (virtual-time) and a real (pyserial / python-can) implementation of each, in
-the manner of ArduPilot's ``AP_HAL`` and python-can's ``BusABC``.
+emulated (virtual-time) and a real (pyserial / python-can, a file) implementation of each,
+in the manner of ArduPilot's ``AP_HAL`` and python-can's ``BusABC``.
 """
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 
 from protocols.frames import CanFrame
 
@@ -47,6 +48,26 @@ class CanPort(ABC):
     def recv(self) -> CanFrame | None:
         """Return the oldest received frame, or None when the FIFO is empty. Never blocks."""
 
+    def set_filters(self, filters: Sequence[tuple[int, int]]) -> None:  # noqa: B027
+        """Configure the controller's acceptance filters: a frame is received when
+        ``id & mask == filter_id & mask`` for one ``(filter_id, mask)``; other frames never
+        reach the receive FIFO (bxCAN's filter banks). A port without hardware filters
+        receives everything; the firmware's receivers refuse what is not theirs."""
+
+
+class NvStorage(ABC):
+    """Persistent storage: small records by key that survive resets and power cycles
+    (flash EEPROM emulation, or the backup SRAM). Written rarely: at least once a minute
+    and at shutdown for the signing time."""
+
+    @abstractmethod
+    def read(self, key: str) -> bytes | None:
+        """The record stored under ``key``, or None when there is none."""
+
+    @abstractmethod
+    def write(self, key: str, value: bytes) -> None:
+        """Store ``value`` under ``key`` (replacing the old record)."""
+
 
 class PwmOutput(ABC):
     """Timer compare outputs: ``write`` stages one channel, ``push`` commits the tick.
@@ -65,12 +86,21 @@ class PwmOutput(ABC):
 
 
 class Hal:
-    """The four boundaries of the STM32, handed to the firmware app as one bundle."""
+    """The boundaries of the STM32, handed to the firmware app as one bundle (``nv``: its
+    persistent storage, None when it has none)."""
 
-    __slots__ = ("can", "clock", "pwm", "uart")
+    __slots__ = ("can", "clock", "nv", "pwm", "uart")
 
-    def __init__(self, clock: Clock, uart: SerialPort, can: CanPort, pwm: PwmOutput) -> None:
+    def __init__(
+        self,
+        clock: Clock,
+        uart: SerialPort,
+        can: CanPort,
+        pwm: PwmOutput,
+        nv: NvStorage | None = None,
+    ) -> None:
         self.clock = clock
         self.uart = uart
         self.can = can
         self.pwm = pwm
+        self.nv = nv

@@ -34,9 +34,36 @@ def add_overrides(parser: argparse.ArgumentParser, set_help: str | None = None) 
     )
 
 
+def add_faults(parser: argparse.ArgumentParser) -> None:
+    """The repeatable ``--fault TARGET:KIND@START[+DURATION][,key=value...]``."""
+    parser.add_argument(
+        "--fault",
+        dest="faults",
+        action="append",
+        default=[],
+        metavar="TARGET:KIND@START[+DURATION][,K=V]",
+        help="inject a catalogue fault (repeatable), e.g. imu.yaw:stuck@30+5; see "
+        "`tasr-fil faults --list`",
+    )
+
+
+def add_state(parser: argparse.ArgumentParser) -> None:
+    """``--state DIR``: the nodes' persistent storage (the ``clock.state_dir`` key)."""
+    parser.add_argument(
+        "--state",
+        metavar="DIR",
+        default=None,
+        help="the nodes' persistent storage (signing time): start from what an earlier run "
+        "left there, leave this run's there (sets clock.state_dir)",
+    )
+
+
 def load_scenario(args: argparse.Namespace) -> Config:
-    """The scenario the arguments name, with their overrides applied (validated)."""
-    return config.load(args.scenario).with_overrides(args.overrides)
+    """The scenario the arguments name, with their overrides (and ``--state``) applied."""
+    cfg = config.load(args.scenario).with_overrides(args.overrides)
+    cfg = cfg.with_faults(getattr(args, "faults", []))
+    state = getattr(args, "state", None)
+    return cfg if state is None else cfg.with_overrides([f"clock.state_dir={state}"])
 
 
 def default_out(cfg: Config) -> Path:

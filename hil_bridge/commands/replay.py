@@ -32,6 +32,7 @@ from hil_bridge.commands.inspect_scan import (
     scenario_from_metadata,
 )
 from hil_bridge.errors import RecordingError
+from hil_bridge.ports.nvstorage import MemoryNvStorage
 from hil_bridge.ports.taps import ReplayHal, TickIo
 from protocols.can_codec import load_database
 
@@ -41,6 +42,7 @@ MAVLINK2_CRC = 2  # [B]
 MAVLINK2_SIGNATURE = 13  # [B] link id, timestamp, signature
 MAVLINK_IFLAG_SIGNED = 0x01
 MAX_LISTED = 4  # differing PWM channels / frames named in one line
+STORAGE_METADATA = "stm32_storage"  # the STM32's persistent storage at boot (lockstep runs)
 
 
 @dataclass(frozen=True, slots=True)
@@ -168,8 +170,12 @@ def tick_differences(out: TickOutputs, io: TickIo) -> list[str]:
 def replay(path: Path, overrides: Sequence[str] = ()) -> ReplayResult:
     """Replay every recorded ``/stm32/io`` tick of ``path`` through a fresh firmware."""
     scan = RecordingScan(path)
-    scn = scenario_from_metadata(scan.metadata()).with_overrides(overrides)
+    metadata = scan.metadata()
+    scn = scenario_from_metadata(metadata).with_overrides(overrides)
     hal = ReplayHal()
+    # the STM32 boots from the persistent storage it booted from in the run
+    stored = metadata.get(STORAGE_METADATA, {})
+    hal.hal.nv = MemoryNvStorage({k: bytes.fromhex(v) for k, v in stored.items()})
     app = assembly.build_firmware(scn, hal.hal)
     ticks = differing = 0
     first: TickMismatch | None = None

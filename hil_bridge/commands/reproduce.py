@@ -19,8 +19,9 @@ from typing import Any
 
 from firmware_py.reference.params import ControllerKind, ControllerParams
 from firmware_py.signals import CONTROL_PERIOD_S, Measurement, Reference
-from firmware_py.tick import FloatFirmware
-from hil_bridge import assembly, config
+from firmware_py.stm32.chain import FixedControlChain, LesoInput
+from firmware_py.tick import FloatFirmware, TickFirmware
+from hil_bridge import assembly, config, full_chain
 from hil_bridge.modes import inprocess, lockstep
 from hil_bridge.outputs import prepare_dir, write_json
 from hil_bridge.summary import RunResult
@@ -50,6 +51,9 @@ class Row:
     overrides: tuple[str, ...]
     paper_key: str | None
     result: RunResult | None = None
+    law: Callable[[config.Config], TickFirmware] | None = None  # instead of the scenario's
+    firmware: TickFirmware | None = None  # the law the row ran with, when ``law`` is set
+    variant: str = full_chain.AS_BUILT  # the full chain's allocation
 
     def to_json(self) -> dict[str, Any]:
         """The row as tables.json stores it."""
@@ -71,6 +75,7 @@ class Row:
             ),
             "paper": PAPER.get(self.paper_key) if self.paper_key else None,
             **{k: v for k, v in s.items() if k in ("allocation", "link_settings")},
+            **({"variant": self.variant} if self.law is not None else {}),
         }
 
 
@@ -123,7 +128,8 @@ def run_row(row: Row) -> RunResult:
     scn = _scenario_for(row)
     if scn.mode == "lockstep":
         return lockstep.run(scn, None, None).run
-    return inprocess.run(scn)
+    row.firmware = row.law(scn) if row.law is not None else None
+    return inprocess.run(scn, law=row.firmware)
 
 
 def fixed_point_rows() -> list[Row]:
@@ -159,6 +165,7 @@ def full_chain_rows() -> list[Row]:
                         *IDEAL_SENSORS,
                     ),
                     f"{table}_{ctl}",
+                    law=full_chain.chain_law(),
                 )
             )
     rows.append(
@@ -169,6 +176,42 @@ def full_chain_rows() -> list[Row]:
             "table2_beta1",
         )
     )
+    return rows
+
+
+def full_chain_experiment_rows() -> list[Row]:
+    """The full chain at β = 5 with the allocation before the reversal hold, and the
+    controlled experiments (docs/actuators.md §8): one thing changed per row."""
+    full = ("firmware=fixed", "actuators=full", "beta=5", *IDEAL_SENSORS)
+    rows = []
+    for what in ("spiral", "raster"):
+        for ctl in ("tds-leso-bsc", "bsc"):
+            rows.append(
+                Row(
+                    "full_chain_experiments",
+                    f"{what} β=5 {ctl} full chain",
+                    (*full, f"controller={ctl}"),
+                    None,
+                    law=full_chain.chain_law(full_chain.MEMORYLESS_ALLOCATION),
+                    variant=full_chain.BEFORE,
+                )
+            )
+    experiments = (
+        ("no reversal hold, ε = 0", full_chain.chain_law(full_chain.NO_HOLD_ALLOCATION)),
+        ("LESO fed the command", full_chain.chain_law(leso_input=LesoInput.COMMAND)),
+        ("surge before heave", full_chain.chain_law(full_chain.SURGE_FIRST_ALLOCATION)),
+    )
+    for variant, law in experiments:
+        rows.append(
+            Row(
+                "full_chain_experiments",
+                "spiral β=5 tds-leso-bsc full chain",
+                (*full, "controller=tds-leso-bsc"),
+                None,
+                law=law,
+                variant=variant,
+            )
+        )
     return rows
 
 
@@ -294,11 +337,16 @@ def render_report(rows: list[Row], td: dict[str, Any], timing: dict[str, Any]) -
         "table3_full": "Table 3 with the fixed-point firmware and the full actuator chain "
         "(allocation → PWM → jets and servos)",
         "table4_full": "Table 4 with the fixed-point firmware and the full actuator chain",
+        "full_chain_experiments": "The full actuator chain at β = 5: demand against capacity, "
+        "before and after the reversal hold",
         "links": "The fixed-point firmware in the loop over the default links (115200 baud "
         "UART, 1 Mbit/s CAN, their latencies) against the in-process binding",
     }
     for table in dict.fromkeys(r.table for r in rows):
         lines += [f"## {titles.get(table, table)}", ""]
+        if table == "full_chain_experiments":
+            lines += _full_chain_section(rows)
+            continue
         lines.append("| run | window | e_x | e_y | e_z | e_θ | paper e_x | e_y | e_z | e_θ |")
         lines.append("|---|---|---|---|---|---|---|---|---|---|")
         for row in (r for r in rows if r.table == table):
@@ -325,9 +373,10 @@ def render_report(rows: list[Row], td: dict[str, Any], timing: dict[str, Any]) -
             lines += [
                 "",
                 "Four ±0.95 N jets tilted at most π/6 cannot deliver the paper's ±4 N box: "
-                "heave while surging is limited to about 1 N. Under β = 5 the heave demand "
-                "exceeds it and the depth error grows: the paper's own 'limited thrust "
-                "capability', here counted.",
+                "1.9 N of heave at most, and about 1 N while surging at 1.5 N. Under β = 5 "
+                "surge and heave together ask for more than that: the allocation gives heave "
+                "first and surge loses (the paper's own 'limited thrust capability', here "
+                "counted); demand against capacity is in the full-chain section below.",
                 "",
             ]
         if table == "links":
@@ -359,7 +408,7 @@ def render_report(rows: list[Row], td: dict[str, Any], timing: dict[str, Any]) -
 def run(args: argparse.Namespace) -> int:
     """Run every row, write report.md, tables.json and the figures."""
     out = prepare_dir(args.out)
-    rows = base_rows() + fixed_point_rows() + full_chain_rows()
+    rows = base_rows() + fixed_point_rows() + full_chain_rows() + full_chain_experiment_rows()
     for extra in EXTRA_ROWS:
         rows.extend(extra())
     if not args.no_links:
@@ -381,14 +430,85 @@ def run(args: argparse.Namespace) -> int:
     tables: dict[str, Any] = {}
     for row in rows:
         tables.setdefault(row.table, []).append(row.to_json())
+    demand = _full_chain_demand(rows)
+    if demand is not None:
+        tables["full_chain_demand"] = full_chain.disturbance_against_capacity(
+            demand["after"], SETTLE_S
+        )
     tables["td_rms_settled"] = {**td, "paper": PAPER_TD_RMS}
     tables["running_time"] = timing
     write_json(out / "tables.json", tables)
     (out / "report.md").write_text(render_report(rows, td, timing), encoding="utf-8")
     if not args.no_figures:
         _comparison_figures(rows, out)
+        if demand is not None:
+            from hil_bridge import figures  # noqa: PLC0415  # matplotlib only when drawing
+
+            figures.demand_capacity(
+                demand, out / "fig_full_chain_demand.png", "spiral β = 5, TDs-LESO-BSC"
+            )
     print(f"wrote {out}/report.md, {out}/tables.json")
     return 0
+
+
+SETTLE_S = 20.0  # [s] the settled window of the report (t ≥ 20 s)
+SPIRAL_TDS_FULL = "spiral β=5 tds-leso-bsc full chain"
+
+
+def _full_chain_pair(rows: list[Row]) -> tuple[Row, Row] | None:
+    """The spiral β = 5 TDs-LESO-BSC full-chain rows before and after the reversal hold."""
+    after = [r for r in rows if r.table == "table3_full" and r.label == SPIRAL_TDS_FULL]
+    before = [
+        r for r in rows
+        if r.table == "full_chain_experiments" and r.label == SPIRAL_TDS_FULL
+        and r.variant == full_chain.BEFORE
+    ]  # fmt: skip
+    return (before[0], after[0]) if before and after else None
+
+
+def _full_chain_demand(rows: list[Row]) -> dict[str, dict[str, Any]] | None:
+    """Demand against capacity per tick of the spiral pair (figure and tables.json)."""
+    pair = _full_chain_pair(rows)
+    if pair is None:
+        return None
+    out = {}
+    for name, row in zip(("before", "after"), pair, strict=True):
+        assert row.result is not None and isinstance(row.firmware, FixedControlChain)
+        out[name] = full_chain.demand_series(row.result, row.firmware)
+    return out
+
+
+def _full_chain_section(rows: list[Row]) -> list[str]:
+    """report.md's full-chain section: the runs side by side and what they show."""
+    full = [r for r in rows if r.result is not None and r.law is not None]
+    rank = {full_chain.BEFORE: 0, full_chain.AS_BUILT: 1}  # then the experiments
+    order = sorted(
+        full, key=lambda r: ("raster" in r.label, "bsc full" in r.label, rank.get(r.variant, 2))
+    )  # spiral before raster, TDs-LESO-BSC before BSC
+    entries = [full_chain.Entry(r.label, r.variant, r.result) for r in order if r.result]
+    lines = [
+        "Fixed-point firmware, full chain, ideal sensors. *over capacity*: ticks whose "
+        "bounded command exceeds what the allocation can give on that axis; *short*: "
+        "|bounded| − |achieved|, mean over the run. A branch change reverses two jets.",
+        "",
+        *full_chain.comparison_table(entries),
+        "",
+    ]
+    pair = _full_chain_pair(rows)
+    demand = _full_chain_demand(rows)
+    if pair is not None and demand is not None:
+        before, after = pair
+        assert before.result is not None and after.result is not None
+        dist = full_chain.disturbance_against_capacity(demand["after"], SETTLE_S)
+        lines += full_chain.explanation(dist, before.result, after.result)
+        lines += [
+            "",
+            "`fig_full_chain_demand.png`: per axis, the bounded command, the achieved τ, the "
+            "force tracking takes against the disturbance −f(v_ref)/b and the capacity, "
+            "before and after.",
+            "",
+        ]
+    return lines
 
 
 def _comparison_figures(rows: list[Row], out: Path) -> None:

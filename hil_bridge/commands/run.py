@@ -1,4 +1,4 @@
-"""``tasr-fil run SCENARIO [--set key=value ...] [--out DIR] [--quiet]``: one closed-loop run.
+"""``tasr-fil run SCENARIO [--set key=value ...] [--fault F ...] [--out DIR] [--quiet]``: one run.
 
 The scenario's ``mode`` chooses the runner from :data:`MODES` (in process, lockstep
 firmware-in-the-loop, real time); only the chosen mode's module is imported. The output
@@ -17,7 +17,13 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from hil_bridge import config, outputs
-from hil_bridge.commands._args import add_scenario, default_out, load_scenario
+from hil_bridge.commands._args import (
+    add_faults,
+    add_scenario,
+    add_state,
+    default_out,
+    load_scenario,
+)
 
 if TYPE_CHECKING:
     from hil_bridge.config import Config
@@ -31,10 +37,12 @@ EXIT_FATAL_TIMING = 3
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Scenario, overrides, output directory, --quiet."""
     add_scenario(parser)
+    add_faults(parser)
     parser.add_argument(
         "--out", type=Path, default=None, help="output directory (default: runs/<scenario name>)"
     )
     parser.add_argument("--quiet", action="store_true", help="no progress display")
+    add_state(parser)
 
 
 class Progress:

@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 ParamValue = bool | int | float | str | tuple[Any, ...]
 _KIND_NAMES = {bool: "true or false", int: "an integer", float: "a number", str: "a string"}
@@ -172,7 +172,17 @@ class Interval:
         return (start, end)
 
 
-Shape = Vector | Rows | Choices | Interval
+class TableShape(Protocol):
+    """A shape declared outside this module (the ``fault`` tables): it names its own keys."""
+
+    def describe(self) -> str:
+        """What is allowed, in words."""
+
+    def convert(self, value: object) -> tuple[Any, ...]:
+        """The value as a tuple; raises ``ValueError`` (or a ``ScenarioError``)."""
+
+
+Shape = Vector | Rows | Choices | Interval | TableShape
 
 
 @dataclass(frozen=True, slots=True)

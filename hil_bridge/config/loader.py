@@ -22,6 +22,7 @@ from hil_bridge.config.fields import ParamValue, check_value
 from hil_bridge.config.sections import Config
 from hil_bridge.config.table import PARAMS_BY_KEY, build, defaults, flatten
 from hil_bridge.errors import ScenarioError
+from hil_bridge.faults.table import check_faults, parse_shorthand
 
 TICK_US = 20_000  # [µs] the control period the plant substep must divide
 MAX_DEPTH = 8  # deepest table nesting a scenario may use (link.can.x is 3)
@@ -65,6 +66,8 @@ def validate_value(key: str, value: Any, where: str = "") -> ParamValue:
         raise _unknown(key, where)
     try:
         return check_value(p, value)
+    except ScenarioError as exc:  # a table shape names its own key: fault[2].kind
+        raise ScenarioError(exc.key, exc.value, exc.allowed, where) from None
     except ValueError as exc:
         detail = str(exc)
         allowed = p.allowed() if detail == p.allowed() else f"{p.allowed()} ({detail})"
@@ -105,6 +108,16 @@ def with_overrides(cfg: Config, overrides: Iterable[str]) -> Config:
         values[key] = value
         given = True
     return _checked(values, cfg.source, "--set") if given else cfg
+
+
+def with_faults(cfg: Config, shorthands: Iterable[str]) -> Config:
+    """A copy of ``cfg`` with ``--fault`` shorthands appended to its ``fault`` tables."""
+    tables = [parse_shorthand(text) for text in shorthands]
+    if not tables:
+        return cfg
+    values = flatten(cfg)
+    values["fault"] = validate_value("fault", [*cfg.fault, *tables], "--fault")
+    return _checked(values, cfg.source, "--fault")
 
 
 def _read_text(path: Path) -> str:
@@ -210,6 +223,24 @@ def check_rules(cfg: Config, where: str = "") -> None:
             f"a divisor of the {TICK_US} µs tick (e.g. 500, 1000, 2000, 4000)",
             where,
         )
+    start = cfg.clock.start
+    if start:
+        from protocols.errors import ProtocolError  # noqa: PLC0415  # run machinery: lazily
+        from protocols.signing_time import parse_start  # noqa: PLC0415
+
+        try:
+            parse_start(start)
+        except ProtocolError as exc:
+            raise ScenarioError(
+                "clock.start",
+                start,
+                "an ISO 8601 date or date-time from 2015-01-01 on, e.g. 2025-06-01 or "
+                "2025-06-01T09:30:00Z (UTC unless it gives an offset)",
+                where,
+            ) from exc
+    state = cfg.clock.state_dir
+    if state and Path(state).exists() and not Path(state).is_dir():
+        raise ScenarioError("clock.state_dir", state, "a directory (or one to create)", where)
     key = cfg.link.signing_key
     if key and not re.fullmatch(r"[0-9A-Fa-f]{64}", key):
         raise ScenarioError("link.signing_key", key, "64 hex digits (a 32-byte key) or ''", where)
@@ -250,6 +281,7 @@ def check_rules(cfg: Config, where: str = "") -> None:
             f"a time before the end of the run (duration_s = {duration:g} s)",
             where,
         )
+    check_faults(cfg, duration, where)
     flat = flatten(cfg)
     for p in PARAMS_BY_KEY.values():
         if p.modes and cfg.mode not in p.modes and flat[p.key] != p.default:
@@ -282,5 +314,6 @@ __all__ = [
     "run_duration_s",
     "trajectory_params",
     "validate_value",
+    "with_faults",
     "with_overrides",
 ]

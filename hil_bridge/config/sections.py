@@ -14,9 +14,11 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from hil_bridge.config.fields import Choices, Interval, IntRow, Rows, Vector, param, section
+from hil_bridge.faults.model import FaultSpec
+from hil_bridge.faults.table import FaultTables
 
 CONTROLLERS = ("tds-leso-bsc", "leso-bsc", "bsc")
-FIRMWARES = ("float", "fixed")
+FIRMWARES = ("float", "fixed", "c")
 MODES = ("lockstep", "inprocess", "realtime")
 TIMING_CHECKS = ("freshness", "budget", "deadline")
 POSITION_LIMIT_M = 1e4  # [m] any coordinate of a pose or path
@@ -263,7 +265,8 @@ class CanConfig:
     rx_fifo_frames: int = param(
         int,
         16,
-        "receive FIFO depth of each node",
+        "software receive queue of each node, filled by its interrupt from the "
+        "controller's two 3-frame FIFOs, drained once a tick",
         unit="frames",
         minimum=1,
         maximum=4096,
@@ -289,6 +292,26 @@ class CanConfig:
             max_rows=64,
         ),
         modes=("lockstep",),
+    )
+
+
+@dataclass(frozen=True, slots=True)
+class ClockConfig:
+    """The session: its real-time start (signing time) and the nodes' persistent storage."""
+
+    start: str = param(
+        str,
+        "",
+        "the session's start: an ISO 8601 date or date-time (UTC unless it says), the "
+        "real time the nodes' clocks read at t = 0; '' = 2024-01-01T00:00:00Z "
+        "(real-time mode: the wall clock at the run's common start)",
+    )
+    state_dir: str = param(
+        str,
+        "",
+        "directory of the nodes' persistent storage (signing time): read at boot, written "
+        "at least once a minute and at the end; a later run given it is a later session "
+        "of the same robot ('' = fresh storage, a first boot; also --state DIR)",
     )
 
 
@@ -351,7 +374,7 @@ class TimingConfig:
 
 @dataclass(frozen=True, slots=True)
 class FaultsConfig:
-    """Faults the emulator applies on its side (lockstep)."""
+    """The first fault options, kept as aliases of catalogue entries (``fault`` tables)."""
 
     can_drop_probability: float = param(
         float,
@@ -428,7 +451,8 @@ class Config:
     firmware: str = param(
         str,
         "fixed",
-        "control-law implementation: float64 golden model or the fixed-point STM32 firmware",
+        "control-law implementation: float64 golden model, the fixed-point STM32 firmware, "
+        "or its C build (firmware_c/, native, bit-exact with fixed)",
         choices=FIRMWARES,
     )
     actuators: str = param(
@@ -481,9 +505,17 @@ class Config:
         choices=MODES,
     )
     link: LinkConfig = section(LinkConfig)
+    clock: ClockConfig = section(ClockConfig)
     realtime: RealtimeConfig = section(RealtimeConfig)
     timing: TimingConfig = section(TimingConfig)
     faults: FaultsConfig = section(FaultsConfig)
+    fault: tuple[FaultSpec, ...] = param(
+        tuple,
+        (),
+        "faults injected on the emulator's side: [[fault]] tables (or --fault "
+        "TARGET:KIND@START[+DURATION][,k=v...]); catalogue: `tasr-fil faults --list`",
+        shape=FaultTables(),
+    )
     gcs: GcsConfig = section(GcsConfig)
     output: OutputConfig = section(OutputConfig)
     source: str = field(default="", compare=False)
@@ -492,10 +524,18 @@ class Config:
         """The flat ``{dotted key: value}`` mapping (summary.json's ``parameters``)."""
         from hil_bridge.config.table import flatten  # noqa: PLC0415  # the table imports this
 
-        return flatten(self)
+        flat: dict[str, Any] = dict(flatten(self))
+        flat["fault"] = [f.as_table() for f in self.fault]  # the tables, as a file has them
+        return flat
 
     def with_overrides(self, overrides: Iterable[str]) -> Config:
         """A copy with ``--set key=value`` overrides applied (validated)."""
         from hil_bridge.config.loader import with_overrides  # noqa: PLC0415
 
         return with_overrides(self, overrides)
+
+    def with_faults(self, shorthands: Iterable[str]) -> Config:
+        """A copy with ``--fault TARGET:KIND@START...`` faults appended (validated)."""
+        from hil_bridge.config.loader import with_faults  # noqa: PLC0415
+
+        return with_faults(self, shorthands)

@@ -21,6 +21,7 @@ and seed give a bit-identical recording.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import time
 from collections.abc import Callable
@@ -33,19 +34,27 @@ from firmware_py.jetson.planner import Planner
 from firmware_py.reference.backstepping import BodyErrors, Pose, body_errors
 from firmware_py.reference.params import NominalModel
 from firmware_py.signals import CONTROL_PERIOD_US, Reference
-from firmware_py.stm32.app import FirmwareApp, State, TickReport
+from firmware_py.stm32.app import FirmwareApp, State, TickReport, failsafe_pulses
 from firmware_py.stm32.hal import Hal
 from hil_bridge import assembly
 from hil_bridge.config import Config
 from hil_bridge.errors import RunAborted
+from hil_bridge.faults.runtime import FaultRuntime
 from hil_bridge.plant_node import PlantNode
 from hil_bridge.ports.can_emulated import EmulatedCanBus
-from hil_bridge.ports.can_faults import CanFault, FaultKind
 from hil_bridge.ports.gcs import GcsEndpoint
+from hil_bridge.ports.nvstorage import MemoryNvStorage
 from hil_bridge.ports.taps import CapturePwm, TapCan, TapSerial, TickIo
 from hil_bridge.ports.uart_emulated import UartPair
 from hil_bridge.recording import CandumpWriter, ChannelWriter, Recorder, TlogWriter
-from hil_bridge.recording.lockstep import listen, record_end, record_start, record_tick
+from hil_bridge.recording.lockstep import (
+    listen,
+    listen_firmware,
+    listen_jetson,
+    record_end,
+    record_start,
+    record_tick,
+)
 from hil_bridge.scheduler import Scheduler
 from hil_bridge.summary import (
     CanBudget,
@@ -65,11 +74,18 @@ from hil_bridge.summary import (
     with_schedule,
 )
 from hil_bridge.timeseries import TimeSeries, write_control_row, write_world_row
+from protocols.can_codec import acceptance_filters, receiving_messages
 from protocols.timing import can_budget_bits, uart_budget_bytes
 
 ProgressFn = Callable[[int, int], None]
 SENSOR_NODES = ("act", "imu", "depth")
-FAULTED_IDS = frozenset({0x110, 0x120, 0x200, 0x201, 0x202, 0x203, 0x204, 0x205})  # sensor+PWM
+STORAGE_METADATA = "stm32_storage"  # the recording's metadata record of the STM32's storage
+
+
+def storage_records(nv: object) -> dict[str, str]:
+    """A node's persistent-storage records as hex strings (empty for a storage that cannot
+    be listed)."""
+    return {k: v.hex() for k, v in nv.snapshot().items()} if isinstance(nv, MemoryNvStorage) else {}
 
 
 @dataclass(frozen=True, slots=True)
@@ -114,6 +130,20 @@ class LockstepRig:
     gcs: GcsEndpoint | None = None
     decoded_mavlink: list[dict[str, Any]] = field(default_factory=list)  # this tick's
     decoded_can: list[dict[str, Any]] = field(default_factory=list)
+    faults: FaultRuntime | None = None  # the run's faults (None: it has none)
+    tlog: TlogWriter | None = None  # the recording's MAVLink log, while recording
+
+    def replace_app(self, app: FirmwareApp) -> None:
+        """A fresh firmware after a reset (a brown-out fault), listened to as the first."""
+        self.app = app
+        if self.tlog is not None:
+            listen_firmware(self, app, self.tlog)
+
+    def replace_jetson(self, jetson: JetsonNode) -> None:
+        """A fresh Jetson after a restart (a Jetson fault), listened to as the first."""
+        self.jetson = jetson
+        if self.tlog is not None:
+            listen_jetson(self, jetson, self.tlog)
 
 
 def build(cfg: Config) -> LockstepRig:
@@ -137,39 +167,47 @@ def build(cfg: Config) -> LockstepRig:
     # a software transmit queue in front of the 3 bxCAN mailboxes: one tick's frames fit
     stm32_can = bus.attach("stm32", rx_fifo_frames=c.rx_fifo_frames, tx_mailboxes=16)
     act, imu, depth = (
-        bus.attach(name, rx_fifo_frames=c.rx_fifo_frames, tx_mailboxes=16) for name in SENSOR_NODES
+        # each plant node's filter banks pass its DBC receive list (the STM32 sets its own)
+        bus.attach(
+            name,
+            rx_fifo_frames=c.rx_fifo_frames,
+            tx_mailboxes=16,
+            filters=acceptance_filters(receiving_messages(name.upper())),
+        )
+        for name in SENSOR_NODES
     )
     for n, (fid, dlc, period, *start) in enumerate(c.extra_traffic):
         bus.add_traffic(f"extra{n}", fid, dlc, period, phase_us=start[0] if start else 0)
-    _inject_faults(cfg, bus)
     gcs = assembly.make_gcs(cfg)
-    world = assembly.build_world(cfg, assembly.WorldPorts(clock, uart.a, act, imu, depth, gcs))
+    faults = FaultRuntime.for_config(cfg)
+    world = assembly.build_world(
+        cfg, assembly.WorldPorts(clock, uart.a, act, imu, depth, gcs), faults
+    )
     io = TickIo()
     pwm = CapturePwm(io)
+    stm32_clock = faults.wrap_stm32_clock(clock) if faults is not None else clock
     app = assembly.build_firmware(
-        cfg, Hal(clock, TapSerial(uart.b, io), TapCan(stm32_can, io), pwm)
+        cfg, Hal(stm32_clock, TapSerial(uart.b, io), TapCan(stm32_can, io), pwm)
     )
-    return LockstepRig(
+    rig = LockstepRig(
         cfg, sched, uart, bus, world.jetson, app, world.plant_node, io, pwm, world.planner,
-        world.nominal, gcs=gcs,
+        world.nominal, gcs=gcs, faults=faults,
     )  # fmt: skip
+    if faults is not None:
+        faults.attach_lockstep(rig)  # bus faults, extra nodes, node events
+    return rig
 
 
-def _inject_faults(cfg: Config, bus: EmulatedCanBus) -> None:
-    drop = cfg.faults.can_drop_probability
-    if drop > 0.0:
-        bus.inject(CanFault(FaultKind.DROP, probability=drop, arbitration_ids=FAULTED_IDS))
-    corrupt = cfg.faults.can_corrupt_probability
-    if corrupt > 0.0:
-        bus.inject(
-            CanFault(
-                FaultKind.CORRUPT,
-                probability=corrupt,
-                arbitration_ids=FAULTED_IDS,
-                byte_index=3,
-                xor_mask=0x10,
-            )
-        )
+def stalled(last: TickReport | None, t_us: int) -> TickReport:
+    """The report of a tick that did not start (an overrun fault): the state and pulses of
+    the last tick, no input read, no control computed (before any tick: BOOT, no pulse)."""
+    if last is None:
+        return TickReport(t_us, State.BOOT, (None, None, None, None), None, None, None,
+                          (0,) * len(failsafe_pulses()), 0, 0)  # fmt: skip
+    return dataclasses.replace(
+        last, t_us=t_us, measurement=None, result=None, uart_rx_bytes=0, can_rx_frames=0,
+        detections=(),
+    )  # fmt: skip
 
 
 @dataclass
@@ -206,18 +244,20 @@ def run(
                 "scenario": {
                     "json": json.dumps(scn.to_dict(), sort_keys=True),
                     "source": scn.source,
-                }
+                },
+                # what the STM32's persistent storage held at boot: replay boots from it
+                STORAGE_METADATA: storage_records(fil.app.nv),
             },
         )
         tlog = TlogWriter(tlog_path)
         candump = CandumpWriter(log_path, scn.link.can.channel)
         # the channel table of every mode, and the scene
         writer = record_start(rec, fil.planner, fil.app.config)
-    stop_after = scn.faults.stop_after_s
-    outage = scn.faults.uart_outage
+    faults = fil.faults
     truth: dict[int, Any] = {}
     wall0 = time.perf_counter()
     stm32_phase = 0 if scn.link.ideal else scn.link.stm32_phase_us
+    fil.tlog = tlog
     listen(fil, tlog)
 
     def plant_task(now: int) -> None:
@@ -230,21 +270,24 @@ def run(
         truth[now] = (s, fil.plant_node.tau_acting(), ref)
 
     def jetson_task(now: int) -> None:
-        if outage and outage[0] * 1e6 <= now < outage[1] * 1e6:
-            return  # the cable is cut: nothing sent, nothing read
+        if faults is not None and faults.node_down("jetson", now):
+            return  # crashed: nothing sent, nothing read
         fil.jetson.tick()
 
     def stm32_task(now: int) -> None:
         k = (now - stm32_phase) // CONTROL_PERIOD_US
         if k >= n_ticks:
             return  # the tail of the run only lets the last tick's frames finish
-        if stop_after is not None and now >= stop_after * 1e6:
-            raise RunAborted(f"run stopped at t = {now / 1e6:g} s (faults.stop_after_s)")
+        if faults is not None and (reason := faults.abort_message(now)) is not None:
+            raise RunAborted(reason)
         io = fil.io
         io.t_us, io.uart_in, io.uart_out = now, bytearray(), bytearray()
         io.can_in, io.can_out, io.pwm = [], [], []
         t0 = time.perf_counter()
-        report = fil.app.tick()
+        if faults is None or faults.stm32_tick_starts(now):
+            report = fil.app.tick()
+        else:  # the tick before still runs: the timers repeat its pulses, nothing else happens
+            report = stalled(fil.reports[-1] if fil.reports else None, now)
         fil.compute_us.append(1e6 * (time.perf_counter() - t0))
         if report.state is not State.BOOT and not fil.plant_node._started:
             fil.plant_node.mark_started()
@@ -284,6 +327,10 @@ def run(
             fil.sched.run_until(end + CONTROL_PERIOD_US - stm32_phase - 1)
             if writer is not None:
                 record_end(fil, writer, candump, len(fil.reports) - 1)
+        # an orderly end: the nodes store their signing time (a crash above does not)
+        fil.app.shutdown()
+        fil.jetson.shutdown()
+        fil.plant_node.shutdown(fil.sched.clock.micros())
     wall = time.perf_counter() - wall0
     summary = summarize(scn, ts, "lockstep")
     summary.timing = timing_section(fil)
@@ -294,6 +341,9 @@ def run(
         arm_refused=fil.app.counters.arm_refused,
         tracking_ticks=sum(1 for r in fil.reports if r.state is State.TRACKING),
     )
+    if fil.faults is not None:
+        states = [(r.t_us, r.state.name) for r in fil.reports]
+        summary.faults = fil.faults.records(states, fil.faults.firmware_apps())
     fatal = summary.timing.violations.fatal_lines(scn.timing.fatal)
     return LockstepResult(RunResult(scn, ts, summary, wall), fil, outputs, fatal)
 

@@ -36,6 +36,7 @@ Ctrl-C and SIGTERM stop the processes, close the hub, and propagate (SIGTERM as
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import multiprocessing as mp
 import time
@@ -50,9 +51,10 @@ from firmware_py.signals import CONTROL_PERIOD_US
 from firmware_py.stm32.app import State
 from hil_bridge import assembly
 from hil_bridge.config import Config
+from hil_bridge.faults.records import Detection, FaultRecord, fault_records
 from hil_bridge.pacer import DEFAULT_SPIN_US
 from hil_bridge.ports.socketcand_hub import HubFrame, SocketcandHub
-from hil_bridge.ports.wallclock import WallClock
+from hil_bridge.ports.wallclock import WallClock, signing_time_at
 from hil_bridge.processes.child import FIRMWARE, READY_TIMEOUT_S, WORLD
 from hil_bridge.processes.plan import LinkPlan, plan_links
 from hil_bridge.processes.reports import AGE_COLUMNS, CONTROL_COLUMNS
@@ -71,6 +73,7 @@ from hil_bridge.recording.messages import (
 from hil_bridge.summary import FirmwareState, RunResult, summarize
 from hil_bridge.timeseries import TimeSeries
 from protocols.can_codec import CanReceiver
+from protocols.signing_time import datetime_of
 from protocols.timing import can_budget_bits, uart_budget_bytes
 
 ProgressFn = Callable[[int, int], None]
@@ -99,6 +102,7 @@ def run(
     plan = plan_links(cfg)
     n_ticks = assembly.make_planner(cfg).tick_count
     collected = _run_processes(cfg, plan, n_ticks, progress, spin_us)
+    cfg = with_session_start(cfg, collected.session_rtc)
     ts = merge(collected, n_ticks)
     summary = summarize(cfg, ts, "realtime")
     timing, timing_facts = timing_section(cfg, plan, collected, spin_us, START_MARGIN_NS)
@@ -114,11 +118,37 @@ def run(
             arm_refused=fw.counters["arm_refused"],
             tracking_ticks=int((states == int(State.TRACKING)).sum()),
         )
+    if collected.world.faults:
+        summary.faults = _fault_records(cfg, collected)
     files: list[Path] = []
     if out_dir is not None and cfg.output.mcap:
         files = _record(cfg, out_dir, ts, collected)
     result = RunResult(cfg, ts, summary, collected.wall_s)
     return RealtimeResult(result, timing.violations.fatal_lines(cfg.timing.fatal), files)
+
+
+def _fault_records(cfg: Config, c: Collected) -> list[FaultRecord]:
+    """The faults the world applied, judged by the firmware's states and detections."""
+    fw = c.firmware
+    if fw is None:  # a real board is the firmware: its reactions are not observed here
+        return fault_records(c.world.faults, [], [])
+    phase = cfg.link.stm32_phase_us
+    states = [
+        (k * CONTROL_PERIOD_US + phase, State(int(row[0])).name)
+        for k, row in enumerate(fw.rows)
+        if not np.isnan(row[0])
+    ]
+    return fault_records(c.world.faults, states, [Detection(*d) for d in fw.detections])
+
+
+def with_session_start(cfg: Config, rtc: int) -> Config:
+    """The config with ``clock.start`` the session's start the run used (the real time at its
+    common start when the scenario gave none): the summary, the recording and a replay
+    carry the time the nodes signed with."""
+    if cfg.clock.start:
+        return cfg
+    start = datetime_of(rtc).isoformat(timespec="microseconds")
+    return dataclasses.replace(cfg, clock=dataclasses.replace(cfg.clock, start=start))
 
 
 def _run_processes(
@@ -150,7 +180,9 @@ def _run_processes(
             sup.wait_for("ready", [FIRMWARE], READY_TIMEOUT_S)
         t0 = time.monotonic_ns() + START_MARGIN_NS
         hub_clock.start(t0)
-        go = {"t0_ns": t0, "n_ticks": n_ticks, "spin_us": spin_us}
+        # the session's time at the common start: one value for both processes
+        rtc = assembly.session_start(cfg) if cfg.clock.start else signing_time_at(t0)
+        go = {"t0_ns": t0, "n_ticks": n_ticks, "spin_us": spin_us, "session_rtc": rtc}
         sup.send(WORLD, ("go", {**go, "release_slave": plan.firmware_process}))
         if plan.firmware_process:
             sup.send(FIRMWARE, ("go", {**go, "phase_us": phase_us}))
@@ -177,6 +209,7 @@ def _run_processes(
         wall,
         can_budget_bits(cfg.link.can.bitrate),
         measured.get("tick_p99_us"),
+        rtc,
     )
 
 

@@ -11,6 +11,15 @@ Timing (protocols.timing): a frame occupies the bus for ``can_frame_time_ns(dlc,
 bitrate)`` (worst-case stuffing, intermission included); whenever the bus is idle the
 pending frame with the lowest identifier wins arbitration; the frame reaches every other
 node at its end (+ latency).
+
+Each node's receive path is the STM32F4's bxCAN: 14 filter banks (a 16-bit bank holds four
+exact identifiers in list mode or two id/mask pairs in mask mode), each feeding one of two
+hardware FIFOs of 3 mailboxes; a frame no filter accepts never enters a FIFO, and one that
+finds its FIFO full is lost (FIFO-locked mode: FOVR, ``hw_overruns``). The FIFO-pending
+interrupt moves each frame ``isr_latency_us`` after its arrival into the node's software
+receive queue of ``rx_fifo_frames`` (lost when full: ``rx_overruns``), which the firmware
+drains once per tick. So traffic the filters reject costs the node nothing, and what they
+accept must fit the queue in a tick.
 """
 
 from __future__ import annotations
@@ -44,29 +53,59 @@ from protocols.timing import (
 )
 
 __all__ = [
+    "BXCAN_FIFOS",
+    "BXCAN_FIFO_DEPTH",
+    "BXCAN_FILTER_BANKS",
     "BXCAN_TX_MAILBOXES",
     "CAN_MAX_STD_ID",
     "DEFAULT_CAN_RX_FIFO",
+    "DEFAULT_ISR_LATENCY_US",
     "CanFilter",
     "CanNodeStats",
     "EmulatedCanBus",
     "EmulatedCanNode",
     "TrafficSource",
+    "filter_banks",
 ]
 
 Seed = int | np.random.SeedSequence
 
 
+BXCAN_FILTER_BANKS = 14  # filter banks of an STM32F4 bxCAN (one CAN controller)
+BXCAN_LIST_IDS_PER_BANK = 4  # 16-bit identifier-list mode: four exact standard ids a bank
+BXCAN_MASKS_PER_BANK = 2  # 16-bit mask mode: two id/mask pairs a bank
+BXCAN_FIFOS = 2  # receive FIFOs
+BXCAN_FIFO_DEPTH = 3  # [frames] mailboxes of each receive FIFO
+# [µs] FIFO-pending interrupt: entry (12 cycles) and a handler copying one mailbox into the
+# software queue, about 1–2 µs on a 168 MHz Cortex-M4; far less than the shortest frame
+# (55 µs at 1 Mbit/s), so a FIFO holds one frame at a time unless interrupts are held off
+DEFAULT_ISR_LATENCY_US = 2
+
+
 @dataclass(frozen=True, slots=True)
 class CanFilter:
-    """Acceptance filter: a frame passes when ``id & can_mask == can_id & can_mask``."""
+    """Acceptance filter: a frame passes when ``id & can_mask == can_id & can_mask``; it
+    goes to hardware FIFO ``fifo`` (0 or 1)."""
 
     can_id: int
     can_mask: int = CAN_MAX_STD_ID
+    fifo: int = 0
 
     def accepts(self, arbitration_id: int) -> bool:
         """True if ``arbitration_id`` passes this filter."""
         return (arbitration_id & self.can_mask) == (self.can_id & self.can_mask)
+
+
+def filter_banks(filters: Iterable[CanFilter]) -> int:
+    """bxCAN filter banks ``filters`` take: exact ids four a bank (list mode), id/mask pairs
+    two a bank (mask mode); a bank feeds one FIFO."""
+    banks = 0
+    for fifo in range(BXCAN_FIFOS):
+        mine = [f for f in filters if f.fifo == fifo]
+        exact = sum(1 for f in mine if f.can_mask == CAN_MAX_STD_ID)
+        masked = len(mine) - exact
+        banks += ceil_div(exact, BXCAN_LIST_IDS_PER_BANK) + ceil_div(masked, BXCAN_MASKS_PER_BANK)
+    return banks
 
 
 @dataclass(frozen=True, slots=True)
@@ -75,9 +114,10 @@ class CanNodeStats:
 
     tx_frames: int  # frames transmitted on the bus (arbitration won, frame completed)
     tx_full: int  # send() refused because every mailbox was busy
-    rx_frames: int  # frames stored in the rx FIFO
-    rx_overruns: int  # frames lost to a full rx FIFO (bxCAN FOVR)
+    rx_frames: int  # frames stored in the software receive queue
+    rx_overruns: int  # frames lost to a full software receive queue
     rx_filtered: int  # frames rejected by the acceptance filters
+    hw_overruns: int = 0  # frames lost to a full hardware FIFO (bxCAN FOVR)
 
 
 @dataclass(slots=True, eq=False)  # one queued frame: identity is its equality
@@ -108,13 +148,15 @@ class _Source:
 
 
 class EmulatedCanNode(CanPort):
-    """A CAN controller attached to an :class:`EmulatedCanBus` (bxCAN-like).
+    """A CAN controller attached to an :class:`EmulatedCanBus` (an STM32F4 bxCAN).
 
     ``send`` takes one of ``tx_mailboxes`` mailboxes until the frame has been
     transmitted; with all mailboxes busy it returns False and counts ``tx_full``.
-    Received frames pass the acceptance filters into an rx FIFO of ``rx_fifo_frames``;
-    a frame arriving at a full FIFO is lost and counted (``rx_overruns``, FIFO locked
-    mode: the newest frame is the one lost).
+    A received frame that passes the acceptance filters (:meth:`set_filters`; None: all)
+    enters its hardware FIFO (3 mailboxes; full: lost, ``hw_overruns``); the interrupt
+    moves it ``isr_latency_us`` later into the software receive queue of
+    ``rx_fifo_frames`` (full: lost, ``rx_overruns``: the newest frame is the one lost),
+    which :meth:`recv` reads.
     """
 
     def __init__(
@@ -126,6 +168,7 @@ class EmulatedCanNode(CanPort):
         tx_mailboxes: int,
         filters: tuple[CanFilter, ...] | None,
         receives: bool = True,
+        isr_latency_us: int = DEFAULT_ISR_LATENCY_US,
     ) -> None:
         self.bus = bus
         self.name = name
@@ -133,14 +176,27 @@ class EmulatedCanNode(CanPort):
         self.tx_mailboxes = tx_mailboxes
         self.filters = filters
         self.receives = receives
-        self._fifo: deque[CanFrame] = deque()
-        self._inflight: list[tuple[int, int, CanFrame]] = []  # heap (arrival_ns, seq, frame)
+        self.isr_latency_us = isr_latency_us
+        self._isr_ns = 0 if bus.ideal else isr_latency_us * NS_PER_US  # ideal: no latency
+        self._fifo: deque[CanFrame] = deque()  # the software receive queue
+        # heaps: frames on their way (arrival_ns, seq, frame, hardware FIFO), frames in the
+        # hardware FIFOs (drained_ns, seq, frame, FIFO)
+        self._inflight: list[tuple[int, int, CanFrame, int]] = []
+        self._hw: list[tuple[int, int, CanFrame, int]] = []
+        self._hw_count = [0] * BXCAN_FIFOS
         self._tx_busy = 0
         self.tx_frames = 0
         self.tx_full = 0
         self.rx_frames = 0
         self.rx_overruns = 0
         self.rx_filtered = 0
+        self.hw_overruns = 0
+
+    def set_filters(self, filters: Sequence[tuple[int, int]] | Iterable[CanFilter]) -> None:
+        """Configure the acceptance filters (as the firmware does at start-up): frames that
+        end after now are filtered by them. Refused when they take more than the 14 banks."""
+        self.bus._advance_to_now()
+        self.filters = _check_filters(tuple(_as_filter(f) for f in filters))
 
     def send(self, arbitration_id: int, data: bytes) -> bool:
         """Queue one frame; False (counted) when every transmit mailbox is busy."""
@@ -174,30 +230,56 @@ class EmulatedCanNode(CanPort):
         """Snapshot of this node's counters (the bus is advanced to now first)."""
         self._absorb(self.bus._advance_to_now())
         return CanNodeStats(
-            self.tx_frames, self.tx_full, self.rx_frames, self.rx_overruns, self.rx_filtered
+            self.tx_frames,
+            self.tx_full,
+            self.rx_frames,
+            self.rx_overruns,
+            self.rx_filtered,
+            self.hw_overruns,
         )
 
-    def _accepts(self, arbitration_id: int) -> bool:
-        return self.filters is None or any(f.accepts(arbitration_id) for f in self.filters)
+    def _fifo_of(self, arbitration_id: int) -> int | None:
+        """The hardware FIFO the first accepting filter feeds, or None when none accepts."""
+        if self.filters is None:
+            return 0
+        for f in self.filters:
+            if f.accepts(arbitration_id):
+                return f.fifo
+        return None
 
     def _deliver(self, arrival_ns: int, seq: int, frame: CanFrame) -> None:
-        if self.filters is not None and not self._accepts(frame.arbitration_id):
+        fifo = self._fifo_of(frame.arbitration_id)
+        if fifo is None:
             self.rx_filtered += 1
             return
-        heapq.heappush(self._inflight, (arrival_ns, seq, frame))
+        heapq.heappush(self._inflight, (arrival_ns, seq, frame, fifo))
 
-    def _absorb(self, now_ns: int) -> None:
-        # Nothing leaves the FIFO between two calls into this node (or bus updates), so
-        # moving the frames that arrived meanwhile now, in arrival order, gives the exact
-        # overrun count.
-        inflight = self._inflight
-        while inflight and inflight[0][0] <= now_ns:
-            _, _, frame = heapq.heappop(inflight)
+    def _isr(self, t_ns: int) -> None:
+        """The FIFO-pending interrupt: every frame due by ``t_ns`` into the software queue."""
+        hw = self._hw
+        while hw and hw[0][0] <= t_ns:
+            _, _, frame, fifo = heapq.heappop(hw)
+            self._hw_count[fifo] -= 1
             if len(self._fifo) >= self.rx_fifo_frames:
                 self.rx_overruns += 1
             else:
                 self._fifo.append(frame)
                 self.rx_frames += 1
+
+    def _absorb(self, now_ns: int) -> None:
+        # Nothing leaves the software queue between two calls into this node (or bus
+        # updates), so moving the frames that arrived meanwhile now, in arrival order,
+        # through the hardware FIFOs and the interrupt gives the exact overrun counts.
+        inflight = self._inflight
+        while inflight and inflight[0][0] <= now_ns:
+            arrival, seq, frame, fifo = heapq.heappop(inflight)
+            self._isr(arrival)  # the interrupt has emptied what was due before it
+            if self._hw_count[fifo] >= BXCAN_FIFO_DEPTH:
+                self.hw_overruns += 1
+                continue
+            self._hw_count[fifo] += 1
+            heapq.heappush(self._hw, (arrival + self._isr_ns, seq, frame, fifo))
+        self._isr(now_ns)
 
 
 class TrafficSource:
@@ -282,11 +364,15 @@ class EmulatedCanBus:
         rx_fifo_frames: int = DEFAULT_CAN_RX_FIFO,
         tx_mailboxes: int = BXCAN_TX_MAILBOXES,
         filters: Iterable[CanFilter | tuple[int, int]] | None = None,
+        isr_latency_us: int = DEFAULT_ISR_LATENCY_US,
     ) -> EmulatedCanNode:
         """Add a node; return its :class:`~firmware_py.stm32.hal.CanPort`.
 
         ``filters``: acceptance filters as :class:`CanFilter` or ``(can_id, can_mask)``
-        pairs; a frame is kept if any filter accepts it; None accepts every frame.
+        pairs; a frame is kept if any filter accepts it; None accepts every frame (the
+        node can configure them later: :meth:`EmulatedCanNode.set_filters`).
+        ``rx_fifo_frames``: its software receive queue; ``isr_latency_us``: how long after
+        its arrival the interrupt moves a frame from the hardware FIFO into it.
         """
         return self._add_node(
             name,
@@ -294,6 +380,7 @@ class EmulatedCanBus:
             tx_mailboxes=tx_mailboxes,
             filters=filters,
             receives=True,
+            isr_latency_us=isr_latency_us,
         )
 
     def add_traffic(
@@ -340,6 +427,7 @@ class EmulatedCanBus:
         tx_mailboxes: int,
         filters: Iterable[CanFilter | tuple[int, int]] | None,
         receives: bool,
+        isr_latency_us: int = DEFAULT_ISR_LATENCY_US,
     ) -> EmulatedCanNode:
         if not isinstance(name, str) or not name:
             raise LinkConfigError(f"node name {name!r} is not allowed: a non-empty string")
@@ -349,7 +437,8 @@ class EmulatedCanBus:
             )
         int_param("rx_fifo_frames", rx_fifo_frames, 0 if not receives else 1)
         int_param("tx_mailboxes", tx_mailboxes, 1)
-        flt = None if filters is None else tuple(_as_filter(f) for f in filters)
+        int_param("isr_latency_us", isr_latency_us, 0)
+        flt = None if filters is None else _check_filters(tuple(_as_filter(f) for f in filters))
         self._advance_to_now()  # a node attached now does not see frames that ended before
         node = EmulatedCanNode(
             self,
@@ -358,6 +447,7 @@ class EmulatedCanBus:
             tx_mailboxes=tx_mailboxes,
             filters=flt,
             receives=receives,
+            isr_latency_us=isr_latency_us,
         )
         self._nodes[name] = node
         if receives:
@@ -566,11 +656,26 @@ def _check_frame(arbitration_id: int, data: bytes | bytearray | Sequence[int]) -
     return payload
 
 
-def _as_filter(f: CanFilter | tuple[int, int]) -> CanFilter:
+def _as_filter(f: object) -> CanFilter:
     if isinstance(f, CanFilter):
-        return f
-    if isinstance(f, tuple) and len(f) == 2 and all(isinstance(v, int) for v in f):
-        return CanFilter(f[0], f[1])
-    raise LinkConfigError(
-        f"CAN filter {f!r} is not allowed: a CanFilter or a (can_id, can_mask) pair"
-    )
+        flt = f
+    elif isinstance(f, tuple) and len(f) == 2 and all(isinstance(v, int) for v in f):
+        flt = CanFilter(f[0], f[1])
+    else:
+        raise LinkConfigError(
+            f"CAN filter {f!r} is not allowed: a CanFilter or a (can_id, can_mask) pair"
+        )
+    int_param("CAN filter id", flt.can_id, 0, CAN_MAX_STD_ID)
+    int_param("CAN filter mask", flt.can_mask, 0, CAN_MAX_STD_ID)
+    int_param("CAN filter fifo", flt.fifo, 0, BXCAN_FIFOS - 1)
+    return flt
+
+
+def _check_filters(filters: tuple[CanFilter, ...]) -> tuple[CanFilter, ...]:
+    banks = filter_banks(filters)
+    if banks > BXCAN_FILTER_BANKS:
+        raise LinkConfigError(
+            f"{len(filters)} CAN filters take {banks} filter banks: bxCAN has "
+            f"{BXCAN_FILTER_BANKS} (four exact ids or two id/mask pairs a bank)"
+        )
+    return filters

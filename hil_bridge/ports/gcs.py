@@ -16,19 +16,35 @@ Addresses, as MAVProxy and ``mavutil`` spell them:
 Only loopback addresses are accepted: this endpoint is for watching a run on this machine.
 Sockets are non-blocking: ``forward`` never waits (a frame that does not fit is dropped
 and counted) and ``poll`` returns what has arrived.
+
+Failure injection (as PX4's ``failure`` command and SITL): with ``on_inject_failure`` set,
+a COMMAND_LONG MAV_CMD_INJECT_FAILURE (param1 failure unit, param2 failure type, param3
+instance) from the ground station is taken out of the stream — it is for the emulator,
+not the robot — handed to that handler, which applies the catalogue fault it names, and
+answered here with COMMAND_ACK: ACCEPTED, or UNSUPPORTED for what the catalogue lacks.
+MAVProxy's ``long INJECT_FAILURE 4 1 0`` (GPS off) or ``mavutil``'s ``command_long_send``
+send it. The ACK comes from the system and component the command targeted.
 """
 
 from __future__ import annotations
 
 import ipaddress
 import socket
+from collections.abc import Callable
 from dataclasses import dataclass
+
+from pymavlink.dialects.v20 import common as mavlink2
 
 from hil_bridge.errors import LinkError
 
-__all__ = ["GcsEndpoint", "GcsStats"]
+__all__ = ["GcsEndpoint", "GcsStats", "InjectFailure"]
 
 MAX_DATAGRAM = 65_535  # [B]
+MAGIC_V2 = 0xFD  # MAVLink 2 start-of-frame
+HEADER_LEN, CRC_LEN, SIGNATURE_LEN = 10, 2, 13  # [B]
+COMMAND_LONG_ID = int(mavlink2.MAVLink_command_long_message.id)  # 76
+# (failure unit, failure type, instance) → MAV_RESULT
+InjectFailure = Callable[[int, int, int], int]
 
 
 @dataclass
@@ -40,6 +56,7 @@ class GcsStats:
     bytes_in: int = 0
     dropped_out: int = 0
     clients: int = 0
+    injections: int = 0  # MAV_CMD_INJECT_FAILURE commands answered
 
 
 def _parse(url: str) -> tuple[str, str, int]:
@@ -75,6 +92,8 @@ class GcsEndpoint:
     def __init__(self, url: str) -> None:
         self.kind, host, port = _parse(url)
         self.stats = GcsStats()
+        self.on_inject_failure: InjectFailure | None = None
+        self._mav = mavlink2.MAVLink(None)  # decodes the commands, packs the acks
         self._peer: tuple[str, int] | None = None
         self._clients: list[socket.socket] = []
         family = socket.AF_INET6 if ":" in host else socket.AF_INET
@@ -152,7 +171,48 @@ class GcsEndpoint:
                     self._peer = (str(addr[0]), int(addr[1]))
         out = b"".join(chunks)
         self.stats.bytes_in += len(out)
+        if out and self.on_inject_failure is not None:
+            out = self._intercept(out, self.on_inject_failure)
         return out
+
+    def _intercept(self, data: bytes, handler: InjectFailure) -> bytes:
+        """``data`` without its MAV_CMD_INJECT_FAILURE frames, each handled and acked."""
+        kept = bytearray()
+        pos, n = 0, len(data)
+        while (i := data.find(MAGIC_V2, pos)) >= 0 and n - i >= HEADER_LEN:
+            signed = data[i + 2] & mavlink2.MAVLINK_IFLAG_SIGNED
+            end = i + HEADER_LEN + data[i + 1] + CRC_LEN + (SIGNATURE_LEN if signed else 0)
+            msgid = data[i + 7] | data[i + 8] << 8 | data[i + 9] << 16
+            cmd = self._command(data[i:end]) if msgid == COMMAND_LONG_ID and end <= n else None
+            if cmd is None or cmd.command != mavlink2.MAV_CMD_INJECT_FAILURE:
+                kept += data[pos : i + 1]  # not ours: passed on byte for byte
+                pos = i + 1
+                continue
+            kept += data[pos:i]
+            pos = end
+            self.stats.injections += 1
+            unit, ftype, instance = (round(v) for v in (cmd.param1, cmd.param2, cmd.param3))
+            self._ack(cmd, handler(unit, ftype, instance), data[i + 5], data[i + 6])
+        kept += data[pos:]
+        return bytes(kept)
+
+    def _command(self, frame: bytes) -> mavlink2.MAVLink_command_long_message | None:
+        try:
+            msg = self._mav.decode(bytearray(frame))
+        except (mavlink2.MAVError, ValueError, IndexError):
+            return None  # not a whole valid frame: not a command for us
+        return msg if isinstance(msg, mavlink2.MAVLink_command_long_message) else None
+
+    def _ack(
+        self, cmd: mavlink2.MAVLink_command_long_message, result: int, sysid: int, compid: int
+    ) -> None:
+        """COMMAND_ACK to the sender, from the system and component it addressed."""
+        self._mav.srcSystem = cmd.target_system or 1
+        self._mav.srcComponent = cmd.target_component or 1
+        ack = mavlink2.MAVLink_command_ack_message(
+            cmd.command, result, 0, 0, target_system=sysid, target_component=compid
+        )
+        self.forward(bytes(ack.pack(self._mav)))
 
     def _accept(self) -> None:
         while True:

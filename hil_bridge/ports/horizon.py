@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 from firmware_py.stm32.hal import CanPort
 from protocols.frames import CanFrame
 
@@ -32,6 +34,10 @@ class HorizonCanPort(CanPort):
     def send(self, arbitration_id: int, data: bytes) -> bool:
         """Send through."""
         return self.inner.send(arbitration_id, data)
+
+    def set_filters(self, filters: Sequence[tuple[int, int]]) -> None:
+        """Configure the inner port's acceptance filters."""
+        self.inner.set_filters(filters)
 
     def recv(self) -> CanFrame | None:
         """The oldest frame stamped ≤ ``horizon_us``, or None."""

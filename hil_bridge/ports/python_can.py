@@ -6,6 +6,7 @@ real-time run and to ``interface="socketcan", channel="can0"`` on a bench.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import can
@@ -104,6 +105,13 @@ class PythonCanPort(CanPort, ClosesOnExit):
             t_us = self._clock.micros() if self._clock is not None else round(msg.timestamp * 1e6)
             self.rx_frames += 1
             return CanFrame(t_us, msg.arbitration_id, bytes(msg.data))
+
+    def set_filters(self, filters: Sequence[tuple[int, int]]) -> None:
+        """The firmware's acceptance filters, as python-can's (11-bit ids): in the kernel
+        on SocketCAN, in software on the other interfaces."""
+        self.bus.set_filters(
+            [{"can_id": fid, "can_mask": mask, "extended": False} for fid, mask in filters]
+        )
 
     def close(self) -> None:
         """Shut the python-can bus down."""

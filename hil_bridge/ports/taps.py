@@ -9,6 +9,7 @@ bit (``tasr-fil replay``).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 from firmware_py.stm32.hal import CanPort, Clock, Hal, PwmOutput, SerialPort
@@ -119,6 +120,10 @@ class TapCan(CanPort):
         if frame is not None:
             self.io.can_in.append((frame.timestamp_us, frame.arbitration_id, bytes(frame.data)))
         return frame
+
+    def set_filters(self, filters: Sequence[tuple[int, int]]) -> None:
+        """Configure the inner port's acceptance filters."""
+        self.inner.set_filters(filters)
 
 
 class CapturePwm(PwmOutput):

@@ -11,7 +11,17 @@ import time
 
 from firmware_py.stm32.hal import Clock
 
-__all__ = ["LatchedClock", "WallClock"]
+__all__ = ["LatchedClock", "WallClock", "signing_time_at"]
+
+NS_PER_UNIT = 10_000  # [ns] one signing timestamp unit (10 µs)
+SIGNING_EPOCH_UNIX_NS = 1_420_070_400 * 1_000_000_000  # [ns] 2015-01-01T00:00:00Z
+
+
+def signing_time_at(t0_ns: int) -> int:
+    """The real time [10 µs since 2015-01-01] at the monotonic instant ``t0_ns``: what the
+    nodes' clocks read at a real-time run's common start."""
+    wall_ns = time.time_ns() - (time.monotonic_ns() - t0_ns)
+    return (wall_ns - SIGNING_EPOCH_UNIX_NS) // NS_PER_UNIT
 
 
 class WallClock(Clock):

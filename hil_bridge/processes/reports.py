@@ -52,6 +52,8 @@ class FirmwareReport:
     io_ticks: list[dict[str, object]]  # per tick: what crossed the HAL (TickIo.to_json)
     mavlink_frames: list[tuple[int, bytes]]  # accepted frames: (receive time [µs], bytes)
     phase_changes: list[tuple[int, int]]  # (first tick, phase [µs]) the coordinator sent
+    # the firmware's detections: (time [µs], check, subject, state after)
+    detections: list[tuple[int, str, str, str]] = field(default_factory=list)
 
 
 @dataclass
@@ -73,6 +75,8 @@ class WorldReport:
     can_description: str
     gcs: dict[str, int] | None = None
     mavlink_frames: list[tuple[int, bytes]] = field(default_factory=list)  # the Jetson's rx
+    # the faults applied (hil_bridge.faults): (spec, entry, start [µs], end [µs], origin)
+    faults: list[tuple[Any, Any, int, int, str]] = field(default_factory=list)
 
 
 def port_counts(port: Any) -> dict[str, int]:

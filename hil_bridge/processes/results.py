@@ -44,6 +44,7 @@ class Collected:
     wall_s: float
     can_budget_bits: int  # [bit] per 0.02 s tick at the scenario's bit rate
     world_tick_p99_us: int | None  # [µs] the world's tick p99 over the run's first second
+    session_rtc: int = 0  # [10 µs since 2015] what the nodes' clocks read at the common start
 
     def final_phase_us(self, initial_us: int) -> int:
         """The firmware's phase after the run's last change [µs]."""

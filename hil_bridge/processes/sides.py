@@ -23,6 +23,7 @@ from firmware_py.stm32.hal import Hal, SerialPort
 from hil_bridge import assembly
 from hil_bridge.config import Config
 from hil_bridge.errors import RealtimeError
+from hil_bridge.faults.runtime import FaultRuntime
 from hil_bridge.pacer import PacerParams, TickPacer
 from hil_bridge.ports import open_can, open_serial
 from hil_bridge.ports.horizon import HorizonCanPort
@@ -42,6 +43,7 @@ from hil_bridge.processes.reports import (
     serial_report,
 )
 from hil_bridge.timeseries import TimeSeries, write_world_row
+from protocols.signing_time import SigningClock
 
 PROGRESS_STEPS = 100  # progress reports per run: one per percent (a display's 25 % lands)
 
@@ -103,9 +105,18 @@ class FirmwareSide:
         return {}
 
     def run(
-        self, conn: Connection, *, t0_ns: int, n_ticks: int, spin_us: int, phase_us: int
+        self,
+        conn: Connection,
+        *,
+        t0_ns: int,
+        n_ticks: int,
+        spin_us: int,
+        phase_us: int,
+        session_rtc: int,
     ) -> FirmwareReport | None:
         self.clock.start(t0_ns)
+        # the session's time at the common start (the coordinator's: the real time then)
+        self.app.signing_clock.start_rtc(session_rtc)
         phase_ns = phase_us * 1000
         pacer = TickPacer(PacerParams(t0_ns, phase_ns, spin_ns=spin_us * 1000), n_ticks)
         rows = np.full((n_ticks, len(FW_COLUMNS)), np.nan)
@@ -135,6 +146,7 @@ class FirmwareSide:
             _firmware_row(rows[k], report)
             self.io_ticks.append(io.to_json())
         app = self.app
+        app.shutdown()  # an orderly end: the signing time is stored
         return FirmwareReport(
             rows=rows,
             lateness_us=pacer.lateness_us,
@@ -151,6 +163,7 @@ class FirmwareSide:
             io_ticks=self.io_ticks,
             mavlink_frames=self.mavlink_frames,
             phase_changes=self.phase_changes,
+            detections=[(d.t_us, d.check, d.subject, d.state.name) for d in app.detections],
         )
 
     def close(self) -> None:
@@ -208,9 +221,11 @@ class WorldSide:
         if self.gcs is not None:
             self._closers.append(self.gcs.close)
         # one CAN connection carries the three plant nodes (a bench PC emulating them)
+        self.faults = FaultRuntime.for_config(scn)  # world-side faults, and the live ones
         world = assembly.build_world(
             scn,
             assembly.WorldPorts(self.clock, self.uart, self.act, self.can, self.can, self.gcs),
+            self.faults,
         )
         self.planner, self.jetson, self.node = world.planner, world.jetson, world.plant_node
         self.mavlink_frames: list[tuple[int, bytes]] = []  # (receive time [µs], frame)
@@ -222,6 +237,10 @@ class WorldSide:
     def ready_info(self) -> dict[str, Any]:
         return {"slave_path": self.slave_path}
 
+    def _verifier_clock(self) -> SigningClock | None:
+        v = self.node.pwm_verifier
+        return v.clock if v is not None else None
+
     def run(
         self,
         conn: Connection,
@@ -230,8 +249,12 @@ class WorldSide:
         n_ticks: int,
         spin_us: int,
         release_slave: bool,
+        session_rtc: int,
     ) -> WorldReport | None:
         self.clock.start(t0_ns)
+        for clock in (self.jetson.signing_clock, self._verifier_clock()):
+            if clock is not None:
+                clock.start_rtc(session_rtc)  # the session's time, as the firmware's
         if self.rebase:
             self.act.offset_us = (time.time_ns() - time.monotonic_ns() + t0_ns) // 1000
         if release_slave and self.pair is not None:
@@ -262,6 +285,8 @@ class WorldSide:
                 conn.send(("measured", {"tick_p99_us": int(np.percentile(compute[: k + 1], 99))}))
             if (k + 1) * PROGRESS_STEPS // n_ticks != k * PROGRESS_STEPS // n_ticks:
                 conn.send(("progress", k + 1))
+        self.jetson.shutdown()  # an orderly end: the signing time is stored
+        node.shutdown(self.clock.micros())
         st = node.stats
         return WorldReport(
             data=ts.data,
@@ -286,6 +311,9 @@ class WorldSide:
             can_description=self.can_description,
             gcs=asdict(self.gcs.stats) if self.gcs is not None else None,
             mavlink_frames=self.mavlink_frames,
+            faults=[]
+            if self.faults is None
+            else self.faults.applied_windows(n_ticks * CONTROL_PERIOD_US),
         )
 
     def _fill_row(

@@ -6,7 +6,8 @@ step function on an explicit :class:`EventState`, so both modes and the tests dr
 the same way.
 
 Levels: a change into FAILSAFE is ERROR, with the inputs past their failsafe limit; a
-change back to BOOT (disarmed) and an input going stale while armed are WARNING; other
+change into DEGRADED or back to BOOT (disarmed) and an input going stale while armed are
+WARNING; other
 changes and an input fresh again are INFO; an injected CAN fault is WARNING.
 """
 
@@ -27,7 +28,7 @@ __all__ = ["FIRMWARE_NODE", "EventState", "Freshness", "can_fault_events", "firm
 
 FIRMWARE_NODE = "stm32"  # foxglove.Log name of the firmware's events
 BUS_NODE = "can"  # of the bus's
-ARMED_STATES = ("ARMED", "TRACKING")  # states in which the firmware checks its inputs
+ARMED_STATES = ("ARMED", "TRACKING", "DEGRADED")  # states in which the firmware checks its inputs
 _NO_STALE = (False,) * len(AGES)
 
 
@@ -54,7 +55,7 @@ def _age_text(age: int | None) -> str:
 def _checked(state: str, ages: Sequence[int | None]) -> Iterable[tuple[int, int | None]]:
     # the reference stream only matters while tracking (the firmware's own rule)
     for i, age in enumerate(ages):
-        if i == 0 and state != "TRACKING":
+        if i == 0 and state not in ("TRACKING", "DEGRADED"):
             continue
         yield i, age
 
@@ -91,6 +92,9 @@ def firmware_events(
             logs.append(log_message(t_ns, "ERROR", text, FIRMWARE_NODE))
         elif state == "BOOT":
             text = f"firmware {prev.state} → BOOT (disarmed)"
+            logs.append(log_message(t_ns, "WARNING", text, FIRMWARE_NODE))
+        elif state == "DEGRADED":  # a sensor input lost: holding depth and heading
+            text = f"firmware {prev.state} → DEGRADED (a sensor input lost)"
             logs.append(log_message(t_ns, "WARNING", text, FIRMWARE_NODE))
         else:
             text = f"firmware {prev.state} → {state}"

@@ -93,23 +93,41 @@ def listen(fil: Rig, tlog: TlogWriter | None) -> None:
     and /can/decoded messages."""
     if tlog is None:
         return
+    listen_firmware(fil, fil.app, tlog)
+    listen_jetson(fil, fil.jetson, tlog)
+
+    def can_logged(d: DecodedCanFrame) -> None:
+        fil.decoded_can.append(can_decoded_record("act", d))  # raw and physical values
+
+    fil.plant_node.rx.add_listener(can_logged)
+
+
+def _mavlink_logger(fil: Rig, tlog: TlogWriter, link: str) -> Any:
     clock = fil.sched.clock
-    for link, receiver in (("jetson_to_stm32", fil.app.rx), ("stm32_to_jetson", fil.jetson.rx)):
 
-        def logged(r: Received, _link: str = link) -> None:
-            now = clock.micros()
-            tlog.write(now, r.frame)
-            fil.decoded_mavlink.append(
-                mavlink_decoded_record(now, _link, r.message.msg_name(), record_fields(r.message))
-            )
+    def logged(r: Received) -> None:
+        now = clock.micros()
+        tlog.write(now, r.frame)
+        fil.decoded_mavlink.append(
+            mavlink_decoded_record(now, link, r.message.msg_name(), record_fields(r.message))
+        )
 
-        receiver.add_listener(logged)
-    for node, can_rx in (("stm32", fil.app.can_rx), ("act", fil.plant_node.rx)):
+    return logged
 
-        def can_logged(d: DecodedCanFrame, _node: str = node) -> None:
-            fil.decoded_can.append(can_decoded_record(_node, d))  # raw and physical values
 
-        can_rx.add_listener(can_logged)
+def listen_firmware(fil: Rig, app: FirmwareApp, tlog: TlogWriter) -> None:
+    """Listen on the receivers of firmware ``app`` (again after a reset gives a fresh one)."""
+    app.rx.add_listener(_mavlink_logger(fil, tlog, "jetson_to_stm32"))
+
+    def can_logged(d: DecodedCanFrame) -> None:
+        fil.decoded_can.append(can_decoded_record("stm32", d))  # raw and physical values
+
+    app.can_rx.add_listener(can_logged)
+
+
+def listen_jetson(fil: Rig, jetson: JetsonNode, tlog: TlogWriter) -> None:
+    """Listen on the receiver of ``jetson`` (again after a restart gives a fresh one)."""
+    jetson.rx.add_listener(_mavlink_logger(fil, tlog, "stm32_to_jetson"))
 
 
 def record_start(rec: Recorder, planner: Planner, cfg: AppConfig) -> ChannelWriter:

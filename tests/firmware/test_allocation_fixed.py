@@ -177,12 +177,16 @@ def test_counters_increment_per_saturated_signal() -> None:
     allocate_q(Q, to_q(0.5, FF), to_q(-1.0, FF), to_q(0.1, MF), counters=c, index=base)
     assert c == [0] * 5  # feasible: nothing counted
     allocate_q(Q, to_q(1.0, FF), to_q(-1.5, FF), 0, counters=c, index=base)
-    # surge given up, heave 1.45 N: short of 1.5 N by the 0.05 N slack
-    assert c[base + SAT_SURGE] == 1 and c[base + SAT_HEAVE] == 1 and c[base + SAT_YAW] == 0
+    # surge given up, the 1.5 N of heave given (strict order): only surge is counted
+    assert c[base + SAT_SURGE] == 1 and c[base + SAT_HEAVE] == 0 and c[base + SAT_YAW] == 0
+    slack = quantize_params(AllocParams(heave_slack_n=0.05))
+    allocate_q(slack, to_q(1.0, FF), to_q(-1.5, FF), 0, counters=c, index=base)
+    # with a 0.05 N slack heave is 1.45 N, short of 1.5 N: both are counted
+    assert c[base + SAT_SURGE] == 2 and c[base + SAT_HEAVE] == 1 and c[base + SAT_YAW] == 0
     allocate_q(Q, to_q(1.0, FF), to_q(-1.0, FF), to_q(0.49, MF), counters=c, index=base)
-    assert [c[base + i] for i in (SAT_SURGE, SAT_HEAVE, SAT_YAW)] == [2, 2, 1]
+    assert [c[base + i] for i in (SAT_SURGE, SAT_HEAVE, SAT_YAW)] == [3, 2, 1]
     allocate_q(Q, to_q(3.0, FF), to_q(1.73, FF), 0, counters=c, index=base)  # H(3) = 1.732
-    assert [c[base + i] for i in (SAT_SURGE, SAT_HEAVE, SAT_YAW)] == [2, 2, 1]
+    assert [c[base + i] for i in (SAT_SURGE, SAT_HEAVE, SAT_YAW)] == [3, 2, 1]
     assert c[:base] == [0, 0]
     with pytest.raises(QFormatError):
         allocate_q(Q, to_q(4.0, FF), 0, 0, counters=c, index=len(c) - 1)  # no room for 3

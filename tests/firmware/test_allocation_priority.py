@@ -75,7 +75,8 @@ def _check_priority(tu: float, tw: float, tr: float, p: AllocParams = P) -> None
     assert not a.sat_surge or abs(ua) < abs(tu)
 
 
-STRICT = AllocParams(heave_slack_n=0.0)
+STRICT = AllocParams(heave_slack_n=0.0)  # the default order: strictly lexicographic
+SLACK = AllocParams(heave_slack_n=0.05)  # heave may fall 0.05 N short before surge gives way
 taus = (
     st.floats(-4.0, 4.0, allow_nan=False),
     st.floats(-4.0, 4.0, allow_nan=False),
@@ -84,7 +85,7 @@ taus = (
 
 
 @settings(max_examples=200, deadline=None)
-@given(*taus, st.sampled_from([P, STRICT]))
+@given(*taus, st.sampled_from([SLACK, STRICT]))
 def test_lexicographic_priority_over_the_tau_box(
     tu: float, tw: float, tr: float, p: AllocParams
 ) -> None:
@@ -97,7 +98,7 @@ def test_lexicographic_priority_over_the_tau_box(
     st.floats(1.0, 2.2, allow_nan=False),
     st.sampled_from([-1.0, 1.0]),
     st.floats(-0.03, 0.03, allow_nan=False),
-    st.sampled_from([P, STRICT]),
+    st.sampled_from([SLACK, STRICT]),
 )
 def test_priority_where_it_matters_strong_heave_small_yaw(
     tu: float, w: float, sign: float, tr: float, p: AllocParams
@@ -108,8 +109,9 @@ def test_priority_where_it_matters_strong_heave_small_yaw(
 
 def test_heave_beats_surge_on_the_lower_branch() -> None:
     # τu = 1 N, τw = -1.5 N: H(1) = 1.9 - t < 1.5, so surge drops to (1.9 - V*)/t with
-    # V* = 1.5 N strictly, 1.45 N with the default 0.05 N slack.
-    for p, v in ((STRICT, 1.5), (P, 1.45)):
+    # V* = 1.5 N strictly (the default), 1.45 N with a 0.05 N slack.
+    assert P == STRICT
+    for p, v in ((STRICT, 1.5), (SLACK, 1.45)):
         a = allocate(1.0, -1.5, 0.0, p)
         assert a.sat_surge and not a.sat_yaw and a.sat_heave == (v < 1.5)
         assert a.achieved.tau_w == pytest.approx(-v, abs=1e-12)
@@ -122,7 +124,7 @@ def test_slack_keeps_newtons_of_surge_for_millinewtons_of_heave() -> None:
     h1 = 3.27 * T
     strict = allocate(3.27, h1 + 0.003, 0.0, STRICT)
     assert strict.achieved.tau_u < 0.02
-    a = allocate(3.27, h1 + 0.003, 0.0)
+    a = allocate(3.27, h1 + 0.003, 0.0, SLACK)
     assert a.achieved.tau_u == 3.27 and a.sat_heave and not a.sat_surge
     assert a.achieved.tau_w == pytest.approx(h1, abs=1e-12)
 
@@ -130,8 +132,8 @@ def test_slack_keeps_newtons_of_surge_for_millinewtons_of_heave() -> None:
 def test_slack_switch_is_continuous_at_its_threshold() -> None:
     # Surge is given up from V = H(s1) + ε on, continuously (lower branch, s1 < 2hc).
     h1 = _capacity(0.0, 1.0)
-    before = allocate(1.0, -(h1 + 0.05 - 1e-9), 0.0)
-    after = allocate(1.0, -(h1 + 0.05 + 1e-9), 0.0)
+    before = allocate(1.0, -(h1 + 0.05 - 1e-9), 0.0, SLACK)
+    after = allocate(1.0, -(h1 + 0.05 + 1e-9), 0.0, SLACK)
     assert before.achieved.tau_u == pytest.approx(1.0, abs=1e-12) and not before.sat_surge
     assert after.achieved.tau_u == pytest.approx(1.0, abs=1e-8) and after.sat_surge
 
@@ -142,14 +144,14 @@ def test_surge_is_never_amplified_to_reach_heave() -> None:
     a = allocate(2.0, -1.9, 0.0, STRICT)
     assert a.achieved.tau_u == pytest.approx(0.0, abs=1e-12)
     assert a.achieved.tau_w == pytest.approx(-1.9, abs=1e-12)
-    b = allocate(2.0, -1.9, 0.0)
+    b = allocate(2.0, -1.9, 0.0, SLACK)
     assert b.achieved.tau_u == pytest.approx(0.05 / T, abs=1e-12)  # H = 1.85 N there
 
 
 def test_upper_branch_is_kept_when_it_is_on_the_segment() -> None:
     # τu = 3.5 N, τw = +1.85 N: H(3.5) = 1.48 N, but the circle-limited piece above 4hc
     # reaches V* = 1.80 N at s = 2 sqrt(Fm² - 0.9²) ... closer than the lower branch.
-    a = allocate(3.5, 1.85, 0.0)
+    a = allocate(3.5, 1.85, 0.0, SLACK)
     assert a.sat_surge and a.sat_heave
     assert a.achieved.tau_w == pytest.approx(1.80, abs=1e-12)
     assert a.achieved.tau_u == pytest.approx(2 * math.sqrt(4 * FM**2 - 1.8**2 / 4), abs=1e-9)
@@ -161,7 +163,7 @@ def test_heave_saturates_at_the_best_capacity() -> None:
     assert a.sat_heave and a.sat_surge
     assert a.achieved.tau_w == pytest.approx(2 * FM, abs=1e-12)
     assert a.achieved.tau_u == pytest.approx(0.0, abs=1e-12)
-    b = allocate(0.5, 3.0, 0.0)  # the slack is measured from the best capacity too
+    b = allocate(0.5, 3.0, 0.0, SLACK)  # the slack is measured from the best capacity too
     assert b.achieved.tau_w == pytest.approx(2 * FM - 0.05, abs=1e-12)
 
 

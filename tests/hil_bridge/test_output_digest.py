@@ -3,6 +3,13 @@
 The lockstep ``summary.json`` and ``timeseries.npz`` of the default scenario (the spiral,
 β = 1) and of the raster at β = 5 are hashed. A change that alters these numbers on purpose
 updates the digests in the same commit and says so in its message.
+
+Last changed on purpose by the fault-injection and link-security work: summary.json gains
+the `faults` records and the `clock`, `realtime` and `fault` parameters, the authenticated
+PWM frame (PWM_AUTH) adds CAN load, every Jetson message and both heartbeats are signed
+(UART bytes), the bxCAN receive path adds node counters, and a run lets its last tick's
+frames finish whether or not it records. The time series (every tracking number) did not
+change.
 """
 
 from __future__ import annotations
@@ -16,11 +23,11 @@ from hil_bridge.cli import main
 
 DIGESTS = {
     "spiral": {
-        "summary.json": "03e54aa1a4a7792b303b03f1e33cf705611b6880017aff6df158593a9a585c4b",
+        "summary.json": "3ec173b3f09062267072c9e2df7b38bcd3758b72970d51318be713716edfada6",
         "timeseries.npz": "b50084ebd093f6e7b622b509f32e7ce68951ced477fe033c83bd32ba6e078c5d",
     },
     "raster": {
-        "summary.json": "73c61a14035a4893dccd32b4086e214403553f812ca0300cafacbdad940e37c7",
+        "summary.json": "b85cbb66853db3cc09ea0e1f6b6941ca4aa955c53e267216f93db7f287c6f701",
         "timeseries.npz": "a3dcd8c9459a302d05d64f44d01d557ab496cf9988d33c1342bfa027f3449aea",
     },
 }

@@ -4,7 +4,13 @@ from __future__ import annotations
 
 import pytest
 
-from protocols.can_codec import CanReceiver, CanTransmitter, load_database, merge_pwm
+from protocols.can_codec import (
+    CanReceiver,
+    CanTransmitter,
+    DecodedCanFrame,
+    load_database,
+    merge_pwm,
+)
 from protocols.errors import EncodeError
 from protocols.frames import CanFrame
 from protocols.fuzz import pack_unchecked
@@ -29,33 +35,46 @@ def test_each_bad_kind_is_counted() -> None:
     tx, rx = CanTransmitter(), _stm32_rx()
     depth = DB.message("DEPTH")
     good = [tx.frame("DEPTH", [k * 100]) for k in range(6)]
-    assert rx.feed_raw(*good[0]) is not None
-    assert rx.feed_raw(good[1][0], good[1][1][:-1]) is None  # wrong DLC
-    assert rx.feed_raw(good[1][0], good[1][1] + b"\x00") is None
+    t = 0  # [µs] the DEPTH node sends every 20 ms
+
+    def feed(frame: tuple[int, bytes], dt: int = 0) -> object:
+        return rx.feed_raw(frame[0], frame[1], t + dt)
+
+    assert feed(good[0]) is not None
+    t = 20_000
+    assert feed((good[1][0], good[1][1][:-1])) is None  # wrong DLC
+    assert feed((good[1][0], good[1][1] + b"\x00")) is None
     bad_crc = bytearray(good[1][1])
     bad_crc[3] ^= 0x08
-    assert rx.feed_raw(good[1][0], bytes(bad_crc)) is None  # CRC
-    assert rx.feed_raw(*good[1]) is not None
-    assert rx.feed_raw(*good[1]) is None  # stale: same counter again
-    got = rx.feed_raw(*good[4])  # counters 2, 3 never arrived
-    assert got is not None and got.lost_before == 2
+    assert feed((good[1][0], bytes(bad_crc))) is None  # CRC
+    assert feed(good[1]) is not None
+    assert feed(good[1], 100) is None  # stale: the same frame again
+    t = 80_000
+    got = feed(good[4])  # counters 2, 3 never arrived
+    assert isinstance(got, DecodedCanFrame) and got.lost_before == 2
     oor = pack_unchecked(depth, 5, [300_001])  # CRC fine, value beyond the DBC range
-    assert rx.feed_raw(depth.frame_id, oor) is None
-    assert rx.feed_raw(0x555, b"\x00") is None  # unknown id
-    assert rx.feed_raw(0x200, bytes(8)) is None  # a PWM frame: not for this node
+    t = 100_000
+    assert rx.feed_raw(depth.frame_id, oor, t) is None
+    assert feed(good[5], 50) is not None  # the refused frame did not take counter 5
+    assert feed(good[4], 100) is None  # counter 4 again after 5: a replay
+    spoof = depth.pack(5, [7])  # counter 5 again, other bytes: a second sender
+    assert rx.feed_raw(depth.frame_id, spoof, t + 200) is None
+    assert rx.feed_raw(0x555, b"\x00", t) is None  # unknown id
+    assert rx.feed_raw(0x200, bytes(8), t) is None  # a PWM frame: not for this node
     c = rx.counters("DEPTH")
     assert c.as_dict() == {
-        "frames_ok": 3,
+        "frames_ok": 4,
         "wrong_dlc": 2,
         "crc_error": 1,
         "stale_counter": 1,
+        "counter_conflict": 1,
+        "replayed": 1,
         "counter_jumps": 1,
         "lost_frames": 2,
         "out_of_range": 1,
     }
-    assert c.dropped == 5
+    assert c.dropped == 7
     assert rx.unknown_id == 1 and rx.filtered == 1
-    assert "DEPTH.Depth raw 300001" in rx.last_drop or rx.last_drop.startswith("id 0x555")
 
 
 def test_frame_on_the_wrong_id_fails_its_crc() -> None:

@@ -29,9 +29,10 @@ def _frames() -> tuple[list[CanFrame], list[int]]:
         (0x200, bytes(8)),  # PWM_CMD_0: filtered, not for this node
         yaw,  # good
         (depth.frame_id, pack_unchecked(depth, 2, [300_001])),  # out of range
-        d4,  # good: counter 2 -> 4 is a jump, accepted
+        d4,  # good: counter 1 -> 4 is a jump (the refused frame took none), accepted
     ]
-    frames = [CanFrame(1_000 * k, fid, data) for k, (fid, data) in enumerate(raw)]
+    # 20 ms apart, as the DEPTH node sends them: the jump 1 -> 4 fits the time since
+    frames = [CanFrame(20_000 * k, fid, data) for k, (fid, data) in enumerate(raw)]
     return frames, [0, 3, 7, 9]
 
 
@@ -48,7 +49,7 @@ def test_a_listener_sees_the_accepted_frames_only_in_order() -> None:
     assert seen == returned
     assert [d.timestamp_us for d in seen] == [frames[k].timestamp_us for k in good]
     assert [d.name for d in seen] == ["DEPTH", "DEPTH", "IMU_YAW", "DEPTH"]
-    assert seen[-1].lost_before == 1
+    assert seen[-1].lost_before == 2
     assert rx.totals().frames_ok == len(good) and rx.totals().dropped == 4
     assert rx.unknown_id == 1 and rx.filtered == 1
 
@@ -90,11 +91,11 @@ def test_listeners_run_in_the_order_added_and_can_be_removed() -> None:
     rx.add_listener(second)
     for f in frames[:4]:
         rx.feed(f)
-    assert calls == [("first", 0), ("second", 0), ("first", 3_000), ("second", 3_000)]
+    assert calls == [("first", 0), ("second", 0), ("first", 60_000), ("second", 60_000)]
     rx.remove_listener(second)
     calls.clear()
     for f in frames[4:]:
         rx.feed(f)
-    assert calls == [("first", 7_000), ("first", 9_000)]
+    assert calls == [("first", 140_000), ("first", 180_000)]
     with pytest.raises(ValueError):
         rx.remove_listener(second)

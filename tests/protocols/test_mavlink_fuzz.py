@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 from protocols.fuzz import MAV_MUTATIONS, MAV_SEMANTIC, mavlink_fuzz_stream
-from protocols.mavlink_codec import stm32_receiver
+from protocols.mavlink_codec import DEFAULT_INITIAL_TIMESTAMP, stm32_receiver
+from protocols.signing_time import SigningClock
 
 N_INPUTS = 100_000
 
@@ -12,16 +13,18 @@ def test_fuzzed_stream_keeps_every_valid_frame_and_counts_every_bad_one() -> Non
     st = mavlink_fuzz_stream(N_INPUTS, seed=20_240_101)
     assert st.inputs == N_INPUTS
     assert set(st.by_kind) == {*MAV_MUTATIONS, "garbage", *MAV_SEMANTIC}
-    rx = stm32_receiver()
+    rx = stm32_receiver(clock=SigningClock(DEFAULT_INITIAL_TIMESTAMP))
     # Fed in uneven chunks, as a UART driver delivers them; never raises.
     got: list[bytes] = []
     step = 4093
     for start in range(0, len(st.data), step):
-        got += [g.frame for g in rx.feed(st.data[start : start + step])]
-    assert got == list(st.expected)  # every valid frame, in order, nothing else
+        chunk = st.data[start : start + step]
+        got += [g.frame for g in rx.feed(chunk, st.time_at(start + step))]
+    # every valid frame, in order, nothing else (a forged prefix took none of them along)
+    assert got == list(st.expected)
     c = rx.counters
-    for kind in ("non_finite", "out_of_range", "unsigned", "wrong_target"):
-        assert getattr(c, kind) == st.exact[kind], kind
+    for kind in ("non_finite", "out_of_range", "unsigned", "wrong_target", "future"):
+        assert getattr(c, kind) == st.exact[kind] > 0, kind
     # A frame cut short by exactly its last signature byte, when the next frame's magic
     # stands in for that byte, IS the original (replayed) frame: ≥, not =.
     assert c.replayed >= st.exact["replayed"]

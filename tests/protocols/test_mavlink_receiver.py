@@ -176,7 +176,7 @@ def test_bad_reference_values(field: str, value: float, kind: str) -> None:
     ],
 )
 def test_bad_commands(cmd: CommandLong, kind: str) -> None:
-    got, rx, valid = _sandwich(jetson_encoder().encode(cmd, 0, validate=False))
+    got, rx, valid = _sandwich(lambda enc: enc.encode(cmd, 0, validate=False))
     assert got == valid
     _only(rx.counters, **{kind: 1})
 

@@ -356,8 +356,8 @@ def test_pymavlink_decodes_our_frames_and_verifies_our_signature() -> None:
     msgs = mav.parse_buffer(data)
     assert [m.get_type() for m in msgs] == [r.msg_name() for r in recs]
     assert [type(r).from_mavlink(m) for r, m in zip(recs, msgs, strict=True)] == recs
-    assert [m.get_signed() for m in msgs] == [False, True, True, True]
-    assert mav.signing.goodsig_count == 3
+    assert [m.get_signed() for m in msgs] == [True, True, True, True]  # every J → S signed
+    assert mav.signing.goodsig_count == 4
 
 
 def test_frames_signed_by_pymavlink_are_accepted() -> None:

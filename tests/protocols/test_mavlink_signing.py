@@ -10,6 +10,7 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
 from protocols.errors import EncodeError, ProtocolError
+from protocols.fuzz import forge_prefix
 from protocols.mavlink_codec import (
     DEFAULT_INITIAL_TIMESTAMP,
     DEFAULT_SIGNING_KEY,
@@ -18,10 +19,13 @@ from protocols.mavlink_codec import (
     SigningConfig,
     frame_signature,
     jetson_encoder,
+    jetson_receiver,
+    stm32_encoder,
     stm32_receiver,
 )
-from protocols.mavlink_messages import Heartbeat, PositionTargetLocalNed
+from protocols.mavlink_messages import Attitude, CommandLong, Heartbeat, PositionTargetLocalNed
 from protocols.mavlink_world import ReferenceSetpoint, position_target_from_reference
+from protocols.signing_time import SigningClock
 from tests.protocols.mav_helpers import resign
 
 KEY = hashlib.sha256(b"test key").digest()
@@ -68,14 +72,21 @@ def test_unsigned_wrong_key_and_replay_are_refused_and_counted() -> None:
     assert (c.unsigned, c.bad_signature, c.replayed) == (1, 1, 2)
 
 
-def test_heartbeat_may_be_unsigned_but_a_signed_one_is_still_verified() -> None:
+def test_the_jetsons_heartbeat_must_be_signed_telemetry_need_not_be() -> None:
+    # the STM32 judges the Jetson's liveness by it: a replayed heartbeat must not count
     rx = stm32_receiver(key=KEY)
     ok = jetson_encoder(SigningConfig(key=KEY))
     bad = jetson_encoder(SigningConfig(key=WRONG))
     hb = Heartbeat(18, 8, 0, 0, 4)
-    got = rx.feed(ok.encode(hb, 0) + bad.encode(hb, 0, sign=True) + ok.encode(hb, 0, sign=True))
+    got = rx.feed(ok.encode(hb, 0, sign=False) + bad.encode(hb, 0) + ok.encode(hb, 0))
+    assert [g.signed for g in got] == [True]
+    assert (rx.counters.unsigned, rx.counters.bad_signature) == (1, 1)
+    # telemetry to the Jetson goes unsigned, and a signed frame there is still verified
+    jrx = jetson_receiver(key=KEY)
+    stm32 = stm32_encoder(SigningConfig(key=KEY))
+    att = Attitude(0, 0.0, 0.0, 0.5, 0.0, 0.0, 0.1)
+    got = jrx.feed(stm32.encode(att, 0) + stm32.encode(att, 0, sign=True))
     assert [g.signed for g in got] == [False, True]
-    assert rx.counters.bad_signature == 1
 
 
 def test_forged_far_future_frame_does_not_lock_out_the_genuine_sender() -> None:
@@ -157,3 +168,73 @@ def test_signing_configuration_errors() -> None:
 def test_default_key_is_the_published_development_key() -> None:
     assert hashlib.sha256(b"tasr-fil development link key").digest() == DEFAULT_SIGNING_KEY
     assert len(DEFAULT_SIGNING_KEY) == 32
+
+
+# --- signing time: sessions, resets, the future ---------------------------------------------
+
+
+def test_a_frame_signed_before_the_receivers_boot_is_refused() -> None:
+    # the STM32 booted at 10 s of the session (a reset); the Jetson's frame of 5 s is older
+    boot = SigningClock(DEFAULT_INITIAL_TIMESTAMP, boot_us=10_000_000)
+    rx = stm32_receiver(key=KEY, clock=boot)
+    enc = jetson_encoder(SigningConfig(key=KEY))
+    old, new = enc.encode(_ref(5_000_000), 5_000_000), enc.encode(_ref(10_020_000), 10_020_000)
+    got = rx.feed(old + new, 10_021_000)
+    assert [g.frame for g in got] == [new]
+    assert rx.counters.replayed == 1
+
+
+def test_a_frame_of_an_earlier_session_is_refused_whatever_its_stream() -> None:
+    today = SigningConfig(key=KEY, initial_timestamp=DEFAULT_INITIAL_TIMESTAMP + 8_640_000_000)
+    rx = stm32_receiver(key=KEY, clock=SigningClock(today.initial_timestamp))
+    yesterday = MavlinkEncoder(255, 190, SigningConfig(key=KEY), ["COMMAND_LONG"])  # a GCS
+    disarm = yesterday.encode(CommandLong.arm_disarm(False, 1, 1), 50_000_000)
+    assert rx.feed(disarm, 3_000_000) == [] and rx.counters.replayed == 1
+
+
+def test_a_frame_from_the_future_is_refused_and_locks_no_one_out() -> None:
+    clock = SigningClock(DEFAULT_INITIAL_TIMESTAMP)
+    rx = stm32_receiver(key=KEY, clock=clock)
+    enc = jetson_encoder(SigningConfig(key=KEY))
+    rerun = jetson_encoder(SigningConfig(key=KEY))  # the same session's start, another run
+    ahead = rerun.encode(_ref(8_000_000), 8_000_000)  # 5 s ahead, the same stream
+    near = jetson_encoder(SigningConfig(key=KEY, link_id=3)).encode(_ref(3_050_000), 3_050_000)
+    genuine = [enc.encode(_ref(t), t) for t in (3_000_000, 3_020_000, 3_040_000)]
+    got = rx.feed(genuine[0] + ahead + near + genuine[1] + genuine[2], 3_000_100)
+    assert [g.frame for g in got] == [genuine[0], near, genuine[1], genuine[2]]
+    assert rx.counters.future == 1  # 50 ms ahead is within the window, 5 s is not
+    # without the time the check cannot apply (as pymavlink's receiver, which has none)
+    assert len(stm32_receiver(key=KEY).feed(ahead)) == 1
+
+
+def test_a_verified_newer_timestamp_is_adopted_by_the_node() -> None:
+    # a Jetson whose clock lost the time runs on from its storage: behind the STM32
+    jetson_clock = SigningClock(
+        DEFAULT_INITIAL_TIMESTAMP,
+        stored=DEFAULT_INITIAL_TIMESTAMP,
+        boot_us=2_000_000,
+        rtc_at_boot=0,
+    )
+    jrx = jetson_receiver(key=KEY, clock=jetson_clock)
+    jenc = jetson_encoder(SigningConfig(key=KEY), clock=jetson_clock)
+    stm32 = stm32_encoder(SigningConfig(key=KEY))
+    hb = stm32.encode(Heartbeat(12, 0, 0, 0, 4), 2_500_000)  # signed, the session's time
+    before = jenc.encode(_ref(2_600_000), 2_600_000)
+    assert len(jrx.feed(hb, 2_600_000)) == 1  # 2.5 s ahead: within the Jetson's window
+    after = jenc.encode(_ref(2_620_000), 2_620_000)
+    stamp = int.from_bytes(after[-12:-6], "little")
+    assert int.from_bytes(before[-12:-6], "little") < DEFAULT_INITIAL_TIMESTAMP + 250_000 < stamp
+
+
+def test_an_unsigned_frame_forged_over_a_signed_one_swallows_nothing() -> None:
+    # a forged HEARTBEAT header whose CRC is solved over the genuine frame's first 9 bytes:
+    # refused where frames must be signed, delivered beside the genuine one where not
+    genuine = jetson_encoder(SigningConfig(key=KEY)).encode(_ref(20_000), 20_000)
+    prefix = forge_prefix(genuine)
+    assert len(prefix) == 12
+    rx = stm32_receiver(key=KEY)
+    assert [g.frame for g in rx.feed(prefix + genuine)] == [genuine]
+    assert rx.counters.unsigned == 1
+    loose = stm32_receiver(key=KEY, require_signed=())
+    got = [g.frame for g in loose.feed(prefix + genuine)]
+    assert got == [prefix + genuine[:9], genuine] and loose.counters.overlap == 1

@@ -1,0 +1,156 @@
+# The STM32 firmware in C: native shared library for the loop, cross build for the
+# STM32F405, QEMU boot. Generated code (Q tables, MAVLink, CAN codec, target data) goes to
+# $(BUILD) and is never committed. docs/firmware_c.md describes every target.
+#
+#   make native        build/firmware_c/native/libtasr_fw.so (loaded by firmware_py.stm32.c_law)
+#   make nofloat       the control path compiled with no floating-point registers (host)
+#   make stm32         build/firmware_c/stm32/tasr_fw.elf + flash/RAM use against the part
+#   make qemu          boot the ELF under qemu-system-arm -M netduinoplus2, USART1 on stdio
+#
+# VECTORS=DIR selects the golden vectors compiled into the STM32 image (default: the 100 s
+# spiral, exported with `tasr-fil vectors spiral` into $(BUILD)/vectors); STM32_OUT=DIR
+# where the image is built (default $(BUILD)/stm32).
+
+ROOT := $(abspath $(dir $(lastword $(MAKEFILE_LIST)))/..)
+FW := $(ROOT)/firmware_c
+BUILD ?= $(ROOT)/build/firmware_c
+PYTHON ?= $(if $(wildcard $(ROOT)/.venv/bin/python),$(ROOT)/.venv/bin/python,python3)
+ifeq ($(origin CC),default)
+CC := gcc
+endif
+ARM_PREFIX ?= arm-none-eabi-
+QEMU ?= qemu-system-arm
+# under -icount each instruction advances QEMU's virtual time by 2^shift ns
+QEMU_ICOUNT_SHIFT ?= 3
+VECTORS ?= $(BUILD)/vectors
+
+GEN := $(BUILD)/gen
+NATIVE := $(BUILD)/native
+STM32_OUT ?= $(BUILD)/stm32
+STM32 := $(STM32_OUT)
+
+# the control path: integer-only, checked by `make nofloat` and the tests
+LAW_SRC := qmath.c cmsis_dsp.c leso.c td.c control.c allocation.c pwm.c chain.c
+FW_SRC := $(LAW_SRC) edge.c
+HEADERS := $(wildcard $(FW)/include/tasr/*.h)
+
+WARN := -Wall -Wextra -Wshadow -Wstrict-prototypes -Werror=double-promotion \
+        -Werror=float-conversion -Werror=implicit-function-declaration
+CFLAGS_COMMON := -std=c99 -O2 $(WARN) -I$(FW)/include -I$(GEN)
+
+.PHONY: native nofloat stm32 qemu gen clean FORCE
+.DELETE_ON_ERROR:
+
+native: $(NATIVE)/libtasr_fw.so
+
+# --- generated code -----------------------------------------------------------------------
+
+gen: $(GEN)/qtables_gen.h $(GEN)/mavlink/common/mavlink.h $(GEN)/can/tasr_can.c \
+     $(GEN)/codec_glue.c
+
+$(GEN)/qtables_gen.h: $(ROOT)/firmware_py/stm32/qtables.py
+	@mkdir -p $(@D)
+	$(PYTHON) -m firmware_py.stm32.qtables > $@.tmp && mv $@.tmp $@
+
+MAVLINK_XML := $(shell $(PYTHON) -c "import pymavlink, os; \
+    print(os.path.join(os.path.dirname(pymavlink.__file__), 'dialects', 'v20', 'common.xml'))")
+
+$(GEN)/mavlink/common/mavlink.h: $(MAVLINK_XML)
+	@rm -rf $(GEN)/mavlink && mkdir -p $(GEN)
+	$(PYTHON) -m pymavlink.tools.mavgen --lang C --wire-protocol 2.0 \
+	    --output $(GEN)/mavlink $(MAVLINK_XML) > $(GEN)/mavgen.log
+
+$(GEN)/can/tasr_can.c: $(ROOT)/protocols/tasr.dbc
+	@mkdir -p $(GEN)/can
+	$(PYTHON) -m cantools generate_c_source --no-floating-point-numbers \
+	    --database-name tasr_can --output-directory $(GEN)/can $< > /dev/null
+
+$(GEN)/codec_glue.c: $(FW)/tools/gen_codec_glue.py $(ROOT)/protocols/tasr.dbc \
+                     $(ROOT)/protocols/mavlink_codec.py $(ROOT)/protocols/mavlink_messages.py
+	@mkdir -p $(@D)
+	$(PYTHON) $(FW)/tools/gen_codec_glue.py $@
+
+# --- native shared library (the law in the loop, the codecs for their tests) -----------------
+
+NATIVE_OBJ := $(addprefix $(NATIVE)/,$(FW_SRC:.c=.o)) $(NATIVE)/api.o \
+              $(NATIVE)/tasr_can.o $(NATIVE)/codec_glue.o
+
+$(NATIVE)/%.o: $(FW)/src/%.c $(HEADERS) $(GEN)/qtables_gen.h
+	@mkdir -p $(@D)
+	$(CC) $(CFLAGS_COMMON) -fPIC -c $< -o $@
+
+$(NATIVE)/api.o: $(FW)/host/api.c $(HEADERS)
+	@mkdir -p $(@D)
+	$(CC) $(CFLAGS_COMMON) -fPIC -c $< -o $@
+
+$(NATIVE)/tasr_can.o: $(GEN)/can/tasr_can.c
+	@mkdir -p $(@D)
+	$(CC) -std=c99 -O2 -fPIC -I$(GEN)/can -c $< -o $@
+
+$(NATIVE)/codec_glue.o: $(GEN)/codec_glue.c $(GEN)/mavlink/common/mavlink.h $(GEN)/can/tasr_can.c
+	@mkdir -p $(@D)
+	$(CC) -std=c99 -O2 -fPIC -Wno-address-of-packed-member -I$(GEN)/can -I$(GEN)/mavlink \
+	    -c $< -o $@
+
+$(NATIVE)/libtasr_fw.so: $(NATIVE_OBJ)
+	$(CC) -shared -o $@.tmp $^ && mv $@.tmp $@
+
+# --- no float in the control path (host: no FP registers at all) -----------------------------
+
+nofloat: $(GEN)/qtables_gen.h
+	@mkdir -p $(BUILD)/nofloat
+	@for f in $(LAW_SRC); do \
+	    $(CC) $(CFLAGS_COMMON) -mgeneral-regs-only -c $(FW)/src/$$f \
+	        -o $(BUILD)/nofloat/$${f%.c}.o || exit 1; \
+	done
+	@echo "nofloat: $(LAW_SRC) compile without floating-point registers"
+
+# --- STM32F405 (Cortex-M4F, 168 MHz, 1 MB flash, 128 KB SRAM + 64 KB CCM) --------------------
+
+ARM_CC := $(ARM_PREFIX)gcc
+ARM_FLAGS := -mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16
+ARM_CFLAGS := $(ARM_FLAGS) -std=c99 -O2 $(WARN) -ffunction-sections -fdata-sections \
+              -ffreestanding -I$(FW)/include -I$(GEN) -I$(STM32)/gen -I$(FW)/stm32 \
+              -DTASR_QEMU_EXIT
+ARM_LDFLAGS := $(ARM_FLAGS) -T$(FW)/stm32/stm32f405.ld -nostartfiles --specs=nano.specs \
+               -Wl,--gc-sections -Wl,-Map=$(STM32)/tasr_fw.map
+
+STM32_OBJ := $(addprefix $(STM32)/,$(FW_SRC:.c=.o)) $(STM32)/startup.o $(STM32)/board.o \
+             $(STM32)/main.o
+# the control path uses no floating-point register at all: a float there does not compile
+$(addprefix $(STM32)/,$(LAW_SRC:.c=.o)): ARM_LAW_FLAGS := -mgeneral-regs-only
+
+# which vectors the image holds: rewritten only when the set (its path or manifest) changes
+$(STM32)/gen/vectors.id: $(VECTORS)/manifest.json FORCE
+	@mkdir -p $(@D)
+	@{ echo "$(abspath $(VECTORS))"; cksum < $(VECTORS)/manifest.json; } > $@.tmp
+	@if cmp -s $@.tmp $@; then rm $@.tmp; else mv $@.tmp $@; fi
+
+$(STM32)/gen/target_data.h: $(FW)/tools/gen_target_data.py $(STM32)/gen/vectors.id
+	@mkdir -p $(@D)
+	$(PYTHON) $(FW)/tools/gen_target_data.py $(VECTORS) $@
+
+$(BUILD)/vectors/manifest.json:
+	$(PYTHON) -m hil_bridge vectors spiral --out $(BUILD)/vectors --no-check
+
+$(STM32)/%.o: $(FW)/src/%.c $(HEADERS) $(GEN)/qtables_gen.h
+	@mkdir -p $(@D)
+	$(ARM_CC) $(ARM_CFLAGS) $(ARM_LAW_FLAGS) -c $< -o $@
+
+$(STM32)/%.o: $(FW)/stm32/%.c $(HEADERS) $(wildcard $(FW)/stm32/*.h) $(STM32)/gen/target_data.h
+	@mkdir -p $(@D)
+	$(ARM_CC) $(ARM_CFLAGS) -c $< -o $@
+
+$(STM32)/tasr_fw.elf: $(STM32_OBJ) $(FW)/stm32/stm32f405.ld
+	$(ARM_CC) $(ARM_LDFLAGS) $(STM32_OBJ) -o $@
+
+stm32: $(STM32)/tasr_fw.elf
+	@$(PYTHON) $(FW)/tools/size_report.py $(STM32)/tasr_fw.elf $(ARM_PREFIX)
+
+qemu: $(STM32)/tasr_fw.elf
+	$(QEMU) -M netduinoplus2 -nographic -monitor none -serial stdio \
+	    -semihosting-config enable=on,target=native \
+	    -icount shift=$(QEMU_ICOUNT_SHIFT),sleep=off -kernel $<
+
+clean:
+	rm -rf $(BUILD)/native $(BUILD)/stm32 $(BUILD)/nofloat $(GEN)
