@@ -175,7 +175,7 @@ def run_job(job: MatrixJob) -> MatrixRow:
     try:
         res = lockstep.run(job.cfg)
     except RunAborted as exc:  # the emulator's own crash rehearsal stops the run on purpose
-        row.as_expected = entry.injector == "injectors.RunAbort"
+        row.as_expected = entry.injector == "node_injectors.RunAbort"
         row.state_after = "(stopped)"
         row.error = "" if row.as_expected else str(exc)
         return row

@@ -361,25 +361,25 @@ _NODES = [
     Entry(
         "jetson", "crash", "the Jetson stops for good (no references, fixes, heartbeats)",
         _detected("FAILSAFE", "stale", ("reference", "fix", "jetson")),
-        "injectors.JetsonCrash", (), LOCKSTEP, duration="forbidden", test_duration_s=None,
+        "node_injectors.JetsonCrash", (), LOCKSTEP, duration="forbidden", test_duration_s=None,
         px4="off",
     ),
     Entry(
         "jetson", "restart", "the Jetson crashes and boots again after duration_s",
         _detected("FAILSAFE", "stale", ("reference", "fix", "jetson")),
-        "injectors.JetsonCrash", (), LOCKSTEP, px4="",
+        "node_injectors.JetsonCrash", (), LOCKSTEP, px4="",
     ),
     Entry(
         "jetson", "clock_offset", "the Jetson's clock steps ahead (or behind) by offset_s",
         _detected("FAILSAFE", ("future", "stale"), ("reference", "fix")),
-        "injectors.JetsonClock",
+        "node_injectors.JetsonClock",
         (_p("offset_s", float, 0.5, "clock step", unit="s", minimum=-100.0, maximum=100.0),),
         BOTH, test_duration_s=None, px4="",
     ),
     Entry(
         "jetson", "clock_drift", "the Jetson's clock runs fast (or slow) from start_s",
         _detected("FAILSAFE", ("future", "stale"), ("reference", "fix")),
-        "injectors.JetsonClock",
+        "node_injectors.JetsonClock",
         (_p("ppm", float, 200_000.0, "rate error", unit="ppm", minimum=-500_000.0,
             maximum=500_000.0),),
         BOTH, test_duration_s=None, px4="",
@@ -387,13 +387,13 @@ _NODES = [
     Entry(
         "stm32", "brownout", "the STM32 resets (brown-out): a fresh firmware on the same HAL",
         _detected("BOOT", "reset", "stm32"),
-        "injectors.Stm32Reset", (), LOCKSTEP, duration="forbidden", test_duration_s=None,
+        "node_injectors.Stm32Reset", (), LOCKSTEP, duration="forbidden", test_duration_s=None,
         px4="",
     ),
     Entry(
         "stm32", "overrun", "the STM32's ticks take longer than their budget (a late tick)",
         _detected("TRACKING", "overrun", "stm32"),
-        "injectors.Stm32Overrun",
+        "node_injectors.Stm32Overrun",
         (_p("overrun_us", int, 15_000, "how long each tick takes (beyond the watchdog's "
             "timeout: it resets the STM32)", unit="µs", minimum=1, maximum=10_000_000),),
         LOCKSTEP, test_duration_s=0.2, px4="slow",
@@ -401,7 +401,7 @@ _NODES = [
     Entry(
         "stm32", "hang", "a tick never ends: the independent watchdog resets the STM32",
         _detected("BOOT", "reset", "stm32"),
-        "injectors.Stm32Overrun", (), LOCKSTEP, duration="forbidden", test_duration_s=None,
+        "node_injectors.Stm32Overrun", (), LOCKSTEP, duration="forbidden", test_duration_s=None,
         px4="",
     ),
 ]  # fmt: skip
@@ -449,7 +449,7 @@ _EMULATOR = [
         "sim.run", "abort", "the run stops at start_s (crash rehearsal: the recording stays "
         "readable; exit 2)",
         _undetected("the run ends: nothing for the firmware to detect", state="TRACKING"),
-        "injectors.RunAbort", (), LOCKSTEP, duration="forbidden", test_duration_s=None, px4="",
+        "node_injectors.RunAbort", (), LOCKSTEP, duration="forbidden", test_duration_s=None, px4="",
     ),
 ]  # fmt: skip
 

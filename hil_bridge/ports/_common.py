@@ -3,9 +3,12 @@ registry's defaults come from here, so importing it stays cheap)."""
 
 from __future__ import annotations
 
-from hil_bridge.errors import LinkConfigError
+from collections.abc import Sequence
+
+from hil_bridge.errors import FrameError, LinkConfigError
 
 NS_PER_US = 1_000  # [ns/µs]
+CAN_MAX_DLC = 8  # [B] classic CAN payload
 CAN_MAX_STD_ID = 0x7FF  # largest 11-bit identifier
 CAN_MAX_EXT_ID = 0x1FFF_FFFF  # largest 29-bit identifier
 DEFAULT_UART_TX_BUFFER = 1024  # [B] transmit ring buffer (an MCU DMA ring of 1 KiB)
@@ -35,3 +38,24 @@ def check_max_bytes(max_bytes: int) -> int:
     if isinstance(max_bytes, bool) or not isinstance(max_bytes, int) or max_bytes < 0:
         raise LinkConfigError(f"max_bytes = {max_bytes!r} is not allowed: expected an integer ≥ 0")
     return max_bytes
+
+
+def check_frame(arbitration_id: int, data: bytes | bytearray | Sequence[int]) -> bytes:
+    """The payload as bytes if the identifier is 11-bit and the payload 0..8 bytes; raises
+    FrameError."""
+    if (
+        isinstance(arbitration_id, bool)
+        or not isinstance(arbitration_id, int)
+        or not 0 <= arbitration_id <= CAN_MAX_STD_ID
+    ):
+        raise FrameError(
+            f"CAN identifier {arbitration_id!r} is not allowed: 11-bit identifiers 0..0x7FF"
+        )
+    if not isinstance(data, bytes | bytearray | memoryview):
+        raise FrameError(f"CAN payload must be bytes, not {type(data).__name__}")
+    payload = bytes(data)
+    if len(payload) > CAN_MAX_DLC:
+        raise FrameError(
+            f"CAN payload of {len(payload)} bytes is not allowed: classic CAN takes 0..8"
+        )
+    return payload

@@ -40,9 +40,19 @@ from hil_bridge.ports._common import (
     DEFAULT_CAN_RX_FIFO,
     NS_PER_US,
     ceil_div,
+    check_frame,
     int_param,
 )
 from hil_bridge.ports.can_faults import BusFrame, CanFault, InjectedFault, apply_faults
+from hil_bridge.ports.can_filters import (
+    BXCAN_FIFOS,
+    BXCAN_FILTER_BANKS,
+    CanFilter,
+    as_filter,
+    check_filters,
+    filter_banks,
+)
+from hil_bridge.ports.can_traffic import TrafficSource
 from protocols.frames import CanFrame
 from protocols.timing import (
     CAN_MAX_DLC,
@@ -71,41 +81,11 @@ __all__ = [
 Seed = int | np.random.SeedSequence
 
 
-BXCAN_FILTER_BANKS = 14  # filter banks of an STM32F4 bxCAN (one CAN controller)
-BXCAN_LIST_IDS_PER_BANK = 4  # 16-bit identifier-list mode: four exact standard ids a bank
-BXCAN_MASKS_PER_BANK = 2  # 16-bit mask mode: two id/mask pairs a bank
-BXCAN_FIFOS = 2  # receive FIFOs
 BXCAN_FIFO_DEPTH = 3  # [frames] mailboxes of each receive FIFO
 # [µs] FIFO-pending interrupt: entry (12 cycles) and a handler copying one mailbox into the
 # software queue, about 1–2 µs on a 168 MHz Cortex-M4; far less than the shortest frame
 # (55 µs at 1 Mbit/s), so a FIFO holds one frame at a time unless interrupts are held off
 DEFAULT_ISR_LATENCY_US = 2
-
-
-@dataclass(frozen=True, slots=True)
-class CanFilter:
-    """Acceptance filter: a frame passes when ``id & can_mask == can_id & can_mask``; it
-    goes to hardware FIFO ``fifo`` (0 or 1)."""
-
-    can_id: int
-    can_mask: int = CAN_MAX_STD_ID
-    fifo: int = 0
-
-    def accepts(self, arbitration_id: int) -> bool:
-        """True if ``arbitration_id`` passes this filter."""
-        return (arbitration_id & self.can_mask) == (self.can_id & self.can_mask)
-
-
-def filter_banks(filters: Iterable[CanFilter]) -> int:
-    """bxCAN filter banks ``filters`` take: exact ids four a bank (list mode), id/mask pairs
-    two a bank (mask mode); a bank feeds one FIFO."""
-    banks = 0
-    for fifo in range(BXCAN_FIFOS):
-        mine = [f for f in filters if f.fifo == fifo]
-        exact = sum(1 for f in mine if f.can_mask == CAN_MAX_STD_ID)
-        masked = len(mine) - exact
-        banks += ceil_div(exact, BXCAN_LIST_IDS_PER_BANK) + ceil_div(masked, BXCAN_MASKS_PER_BANK)
-    return banks
 
 
 @dataclass(frozen=True, slots=True)
@@ -196,7 +176,7 @@ class EmulatedCanNode(CanPort):
         """Configure the acceptance filters (as the firmware does at start-up): frames that
         end after now are filtered by them. Refused when they take more than the 14 banks."""
         self.bus._advance_to_now()
-        self.filters = _check_filters(tuple(_as_filter(f) for f in filters))
+        self.filters = check_filters(tuple(as_filter(f) for f in filters))
 
     def send(self, arbitration_id: int, data: bytes) -> bool:
         """Queue one frame; False (counted) when every transmit mailbox is busy."""
@@ -280,23 +260,6 @@ class EmulatedCanNode(CanPort):
             self._hw_count[fifo] += 1
             heapq.heappush(self._hw, (arrival + self._isr_ns, seq, frame, fifo))
         self._isr(now_ns)
-
-
-class TrafficSource:
-    """Handle of a periodic frame source on an emulated bus (extra bus load)."""
-
-    def __init__(self, source: _Source) -> None:
-        self._source = source
-
-    @property
-    def node(self) -> EmulatedCanNode:
-        """The transmit-only node the source sends from (its counters)."""
-        return self._source.node
-
-    @property
-    def emitted(self) -> int:
-        """Frames the source tried to send (refused ones included)."""
-        return self._source.emitted
 
 
 _INF = 1 << 62
@@ -401,7 +364,7 @@ class EmulatedCanBus:
         busy is refused and counted in the node's ``tx_full``.
         """
         int_param("dlc", dlc, 0, CAN_MAX_DLC)
-        _check_frame(arbitration_id, bytes(dlc))
+        check_frame(arbitration_id, bytes(dlc))
         int_param("period_us", period_us, 1)
         int_param("phase_us", phase_us, 0)
         data = bytes(dlc) if payload is None else bytes(payload)
@@ -438,7 +401,7 @@ class EmulatedCanBus:
         int_param("rx_fifo_frames", rx_fifo_frames, 0 if not receives else 1)
         int_param("tx_mailboxes", tx_mailboxes, 1)
         int_param("isr_latency_us", isr_latency_us, 0)
-        flt = None if filters is None else _check_filters(tuple(_as_filter(f) for f in filters))
+        flt = None if filters is None else check_filters(tuple(as_filter(f) for f in filters))
         self._advance_to_now()  # a node attached now does not see frames that ended before
         node = EmulatedCanNode(
             self,
@@ -569,7 +532,7 @@ class EmulatedCanBus:
 
     # -- transmit -----------------------------------------------------------------------
     def _send(self, node: EmulatedCanNode, arbitration_id: int, data: bytes) -> bool:
-        data = _check_frame(arbitration_id, data)
+        data = check_frame(arbitration_id, data)
         now_ns = self._advance_to_now()
         return self._enqueue(node, arbitration_id, data, now_ns)
 
@@ -635,47 +598,3 @@ class EmulatedCanBus:
         self._advance_to_now()
         frames, self._frames = self._frames, []
         return frames
-
-
-def _check_frame(arbitration_id: int, data: bytes | bytearray | Sequence[int]) -> bytes:
-    if (
-        isinstance(arbitration_id, bool)
-        or not isinstance(arbitration_id, int)
-        or not 0 <= arbitration_id <= CAN_MAX_STD_ID
-    ):
-        raise FrameError(
-            f"CAN identifier {arbitration_id!r} is not allowed: 11-bit identifiers 0..0x7FF"
-        )
-    if not isinstance(data, bytes | bytearray | memoryview):
-        raise FrameError(f"CAN payload must be bytes, not {type(data).__name__}")
-    payload = bytes(data)
-    if len(payload) > CAN_MAX_DLC:
-        raise FrameError(
-            f"CAN payload of {len(payload)} bytes is not allowed: classic CAN takes 0..8"
-        )
-    return payload
-
-
-def _as_filter(f: object) -> CanFilter:
-    if isinstance(f, CanFilter):
-        flt = f
-    elif isinstance(f, tuple) and len(f) == 2 and all(isinstance(v, int) for v in f):
-        flt = CanFilter(f[0], f[1])
-    else:
-        raise LinkConfigError(
-            f"CAN filter {f!r} is not allowed: a CanFilter or a (can_id, can_mask) pair"
-        )
-    int_param("CAN filter id", flt.can_id, 0, CAN_MAX_STD_ID)
-    int_param("CAN filter mask", flt.can_mask, 0, CAN_MAX_STD_ID)
-    int_param("CAN filter fifo", flt.fifo, 0, BXCAN_FIFOS - 1)
-    return flt
-
-
-def _check_filters(filters: tuple[CanFilter, ...]) -> tuple[CanFilter, ...]:
-    banks = filter_banks(filters)
-    if banks > BXCAN_FILTER_BANKS:
-        raise LinkConfigError(
-            f"{len(filters)} CAN filters take {banks} filter banks: bxCAN has "
-            f"{BXCAN_FILTER_BANKS} (four exact ids or two id/mask pairs a bank)"
-        )
-    return filters

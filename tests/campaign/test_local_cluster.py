@@ -77,7 +77,10 @@ def test_a_small_campaign_on_a_local_cluster(
     assert all(r["rms_settled.z"] is None and 0 < r["rms.z"] < 1.0 for r in got)
     # the recording of the failed run that finished first is kept (limit 1: which of the
     # two failed rows that is depends on the workers' order), and it repeats its row
-    (kept,) = (out / "runs").iterdir()
+    runs_dir = out / "runs"
+    kept_dirs = sorted(runs_dir.iterdir()) if runs_dir.exists() else []
+    assert len(kept_dirs) == 1, (kept_dirs, printed)  # limit 1, and a failed row's
+    (kept,) = kept_dirs
     row = {"row-000002": 2, "row-000003": 3}[kept.name]
     assert {"run.mcap", "summary.json", "fig_errors.png"} <= {p.name for p in kept.iterdir()}
     assert (kept / "summary.json").read_text() == got[row]["summary_json"]
