@@ -84,7 +84,7 @@ def test_a_small_campaign_on_a_local_cluster(
     row = {"row-000002": 2, "row-000003": 3}[kept.name]
     assert {"run.mcap", "summary.json", "fig_errors.png"} <= {p.name for p in kept.iterdir()}
     assert (kept / "summary.json").read_text() == got[row]["summary_json"]
-    assert sorted(p.name for p in (out / "runs").iterdir()) == ["row-000002"]
+    assert sorted(p.name for p in (out / "runs").iterdir()) == [kept.name]
     report = (out / "report.md").read_text()
     for heading in ("## Criteria", "## Pass/fail over pairs of axes", "## Controllers side by side",
                     "## Metric distributions", "## Worst runs"):  # fmt: skip
