@@ -31,7 +31,6 @@ ROOT = Path(__file__).resolve().parents[2]
 START_S = 1.0  # [s] the fault's start in every entry's run
 # Documented reactions the firmware does not give yet, by entry: the test is a strict
 # expected failure (the day the firmware gives it, the entry must leave this table).
-FIRMWARE_GAPS: dict[str, str] = {}
 RUN = ["duration_s=3", "output.mcap=false", "output.figures=false"]
 
 
@@ -56,11 +55,7 @@ def entry_config(entry: Entry, recordings: dict[str, Path]) -> Config:
 
 
 @pytest.mark.parametrize("entry", CATALOGUE, ids=lambda e: e.name)
-def test_each_entry_gets_its_documented_reaction(
-    entry: Entry, recordings: dict[str, Path], request: pytest.FixtureRequest
-) -> None:
-    if entry.name in FIRMWARE_GAPS:
-        request.applymarker(pytest.mark.xfail(strict=True, reason=FIRMWARE_GAPS[entry.name]))
+def test_each_entry_gets_its_documented_reaction(entry: Entry, recordings: dict[str, Path]) -> None:
     cfg = entry_config(entry, recordings)
     if injector_class(entry).__name__ == "RunAbort":
         with pytest.raises(RunAborted, match=r"t = 1\.001 s \(fault\[0\]\)"):
