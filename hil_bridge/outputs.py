@@ -17,7 +17,7 @@ import tempfile
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from firmware_py.signals import CONTROL_PERIOD_S
+from firmware_py.signals import CONTROL_PERIOD_S, CONTROL_PERIOD_US
 from hil_bridge.errors import BridgeError
 
 if TYPE_CHECKING:
@@ -174,6 +174,12 @@ def format_timing(summary: RunSummary) -> str:
             f"  {name:<10} age p50 {f.age_p50_us} µs, max {f.age_max_us} µs "
             f"(stale > {f.stale_limit_us} µs: {f.stale_ticks} ticks)"
         )
+        if name == "fix" and f.age_p50_us is not None and f.age_p50_us >= CONTROL_PERIOD_US:
+            # The fix of t_k reached the STM32 after its tick: the law runs a period behind.
+            lines.append(
+                "  fix        reaches the STM32 after its tick (age ≥ 20 ms): raise "
+                "link.stm32_phase_us, or the UART's baud rate where it is over budget"
+            )
     for direction, u in t.uart.items():
         lines.append(
             f"  UART {direction:<16} max {u.max_bytes_per_tick} B/tick of "

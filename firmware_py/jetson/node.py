@@ -164,6 +164,16 @@ class JetsonNode:
             self.store_signing_time()
         self._receive(now)
         frames: list[bytes] = []
+        # The fix first: it is what the STM32 uses at this tick (its phase waits for it);
+        # the reference is for the next tick and has a whole period to arrive.
+        if self.fix is not None and self.fix.t_us != self._fix_sent_us:
+            fix = self.fix
+            finite = all(math.isfinite(v) for v in (fix.x, fix.y, fix.z))
+            if not finite:
+                self.stats.fixes_invalid += 1
+            if self._encode(frames, vision_position_from_fix(fix), now, validate=finite):
+                self.stats.fixes_sent += 1
+            self._fix_sent_us = fix.t_us
         ref = self.planner.reference(now + CONTROL_PERIOD_US)
         self.reference_sent = ref
         setpoint = ReferenceSetpoint(
@@ -173,14 +183,6 @@ class JetsonNode:
         target = position_target_from_reference(setpoint, STM32_SYSTEM_ID, STM32_COMPONENT_ID)
         if self._encode(frames, target, now):
             self.stats.references_sent += 1
-        if self.fix is not None and self.fix.t_us != self._fix_sent_us:
-            fix = self.fix
-            finite = all(math.isfinite(v) for v in (fix.x, fix.y, fix.z))
-            if not finite:
-                self.stats.fixes_invalid += 1
-            if self._encode(frames, vision_position_from_fix(fix), now, validate=finite):
-                self.stats.fixes_sent += 1
-            self._fix_sent_us = fix.t_us
         if self._tick % HEARTBEAT_PERIOD_TICKS == 0:
             frames.append(self.tx.encode(Heartbeat(
                 type=mavlink2.MAV_TYPE_ONBOARD_CONTROLLER,

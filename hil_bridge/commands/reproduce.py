@@ -293,10 +293,13 @@ def _link_differences(rows: list[Row]) -> list[str]:
         out.append(f"| {b.label} vs in-process | {cells} |")
     out += [
         "",
-        "Over the default links the position fix reaches the STM32 one control tick late "
-        "(it travels from the global locating system through the Jetson's UART), the IMU and "
-        "depth frames arrive about 0.8 ms after their sample and the PWM acts from the "
-        "actuator node's next 2 ms update: the horizontal errors grow most.",
+        "Over the default links the Jetson sends the position fix first (45 B, 4.1 ms at "
+        "115200 baud with its latency) and the STM32 ticks 5 ms after the sensor instant "
+        "(`link.stm32_phase_us`), so the law uses every input of t_k at tick k, as in "
+        "process; the IMU and depth frames arrive 0.2-0.3 ms after their sample. What is "
+        "left is the 6 ms actuation delay (the PWM acts from the actuator node's 2 ms update "
+        "after t_k + 5.9 ms). With the former 1 ms phase and the reference first, the fix "
+        "was 21 ms old and the settled x, y and θ errors on the spiral 4-13× these.",
         "",
     ]
     return out

@@ -336,9 +336,9 @@ class LinkConfig:
     )
     stm32_phase_us: int = param(
         int,
-        1000,
-        "STM32 tick offset after the sensor instant, so the "
-        "newest IMU and depth frames have arrived",
+        5000,
+        "STM32 tick offset after the sensor instant, so the position fix of t_k (the "
+        "Jetson's first frame: 4.1 ms at 115200 baud) and the IMU and depth frames have arrived",
         unit="µs",
         minimum=0,
         maximum=19_000,

@@ -140,8 +140,8 @@ def test_the_firmware_phase_follows_the_measured_world_tick(runs: dict[str, Any]
 
 def test_choose_phase_is_bounded_and_fixed_means_fixed() -> None:
     base = config.load("spiral").with_overrides(["mode=realtime"])
-    assert realtime.choose_phase_us(base, 0) == 1000  # never below link.stm32_phase_us
-    assert realtime.choose_phase_us(base, 3071) == 4100  # p99 + 1 ms, up to 100 µs
+    assert realtime.choose_phase_us(base, 0) == 5000  # never below link.stm32_phase_us
+    assert realtime.choose_phase_us(base, 4071) == 5100  # p99 + 1 ms, up to 100 µs
     assert realtime.choose_phase_us(base, 40_000) == 15_000  # the tick must still fit
     fixed = base.with_overrides(["realtime.stm32_phase=fixed", "link.stm32_phase_us=2500"])
     assert realtime.choose_phase_us(fixed, 9000) == 2500

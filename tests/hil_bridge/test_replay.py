@@ -68,7 +68,8 @@ def test_changed_gain_diverges_at_first_tracking_tick(
     assert not res.identical and res.first is not None
     assert res.first.index == k > 0  # nothing differs before the control law runs
     assert res.first.recorded_state == res.first.replayed_state == "TRACKING"
-    assert res.first.t_us == k * 20_000 + 1_000  # the firmware tick, 1 ms after t_k
+    phase_us = config.load("spiral").link.stm32_phase_us
+    assert res.first.t_us == k * 20_000 + phase_us  # the firmware tick, its phase after t_k
     assert any("TAU_ACHIEVED" in d for d in res.first.differences)
     assert res.differing_ticks > res.ticks // 2
 

@@ -211,7 +211,7 @@ def test_a_fix_stamped_in_the_future_is_refused_and_blocks_nothing() -> None:
 @pytest.mark.parametrize(
     ("override", "subject", "state"),
     [
-        ("sensors.position_noise_m=1", "fix", State.DEGRADED),  # armed on its first fix
+        ("sensors.position_noise_m=1", "fix", State.BOOT),  # lost at 105 ms, before the arm
         ("sensors.yaw_noise_rad=1", "yaw", State.BOOT),  # never healthy: arm refused
         ("sensors.depth_noise_m=10", "depth", State.BOOT),
     ],
