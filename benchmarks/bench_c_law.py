@@ -8,6 +8,9 @@ Run from the repository root: ``python benchmarks/bench_c_law.py [--repeat R] [-
    include the comparison.
 2. The closed loop ``tasr-fil run spiral --set mode=inprocess`` with firmware = fixed and
    firmware = c (plant included): wall time and real-time factor.
+   The whole app: the lockstep spiral (the main job, its recording kept), and that
+   recording's 5000 ticks replayed through the Python app and through the C app (the
+   firmware's share alone: the replay feeds recorded I/O, no plant, no links).
 3. Where arm-none-eabi-gcc and qemu-system-arm are present: the STM32F405 image built with
    those vectors, its flash and RAM use, and under ``qemu-system-arm -M netduinoplus2
    -icount shift=3`` the instructions per tick (SysTick counts at 168 MHz / 1.344) of the
@@ -17,6 +20,8 @@ Run from the repository root: ``python benchmarks/bench_c_law.py [--repeat R] [-
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import re
 import shutil
 import subprocess
@@ -31,6 +36,8 @@ from firmware_py.stm32 import c_law
 from firmware_py.stm32.vectors import load_vectors, replay
 from hil_bridge import config
 from hil_bridge.cli import main
+from hil_bridge.commands.replay import ReplayResult
+from hil_bridge.commands.replay import replay as replay_run
 from hil_bridge.modes import inprocess
 
 SYSCLK_HZ = 168e6  # [Hz]
@@ -78,6 +85,22 @@ def main_(argv: list[str]) -> int:
             wall = best(lambda scn=scn: inprocess.run(scn), args.repeat)
             duration = scn.duration_s or 0.0
             print(f"   firmware={fw:<6} {wall:5.2f} s  ({duration / wall:4.0f}× real time)")
+
+        print("\n2b. the whole app: lockstep spiral, 100 s, and its recording replayed")
+        rec = Path(tmp) / "main-job"
+        for fw in ("fixed", "c"):
+            argv = ["run", "spiral", "--quiet", "--out", str(rec / fw), "--set", f"firmware={fw}"]
+            with contextlib.redirect_stdout(io.StringIO()):  # the run's own report
+                wall = best(lambda argv=argv: main([*argv, "--set", "output.figures=false"]), 1)
+            print(f"   lockstep firmware={fw:<6} {wall:5.2f} s")
+        mcap = rec / "fixed" / "run.mcap"
+        for fw in ("fixed", "c"):
+            t0 = time.perf_counter()
+            res: ReplayResult = replay_run(mcap, [f"firmware={fw}"])
+            wall = time.perf_counter() - t0
+            ok = "identical" if res.identical else "DIFFER"
+            per_tick = 1e6 * wall / res.ticks
+            print(f"   replay   firmware={fw:<6} {wall:5.2f} s  {per_tick:6.0f} µs/tick  {ok}")
 
         if args.no_qemu or not (
             shutil.which("arm-none-eabi-gcc") and shutil.which("qemu-system-arm")

@@ -38,10 +38,12 @@ class Reference:
 
 @dataclass(frozen=True, slots=True)
 class Measurement:
-    """What the firmware measures in one tick: position fix, depth, IMU yaw.
+    """What the firmware measures in one tick: position fix, depth, IMU yaw, and the
+    measured body velocities.
 
-    ``u_true``, ``r_true``, ``w_true`` are the plant's true body velocities. Only the BSC
-    baseline reads them (SPEC §5: it has no observer); TDs-LESO-BSC never does.
+    ``u``, ``w`` come from the DVL (surge and heave over ground), ``r`` is the IMU's yaw
+    rate. Only the BSC baseline reads them (SPEC §5: it has no observer, so it feeds the
+    measured velocities back where the paper feeds the true ones); the LESO laws never do.
     """
 
     t_us: int  # [µs] time of the newest sample
@@ -49,9 +51,9 @@ class Measurement:
     y: float  # [m] global position fix
     z: float  # [m] from the pressure sensor (z up; depth = -z)
     yaw: float  # [rad] IMU yaw in (-π, π]
-    u_true: float = 0.0  # [m/s] truth, BSC baseline only
-    r_true: float = 0.0  # [rad/s] truth, BSC baseline only
-    w_true: float = 0.0  # [m/s] truth, BSC baseline only
+    u: float = 0.0  # [m/s] DVL surge velocity (BSC baseline only)
+    r: float = 0.0  # [rad/s] IMU yaw rate (BSC baseline only)
+    w: float = 0.0  # [m/s] DVL heave velocity, z up (BSC baseline only)
 
 
 @dataclass(frozen=True, slots=True)

@@ -8,8 +8,8 @@ plant with its disturbances and sensors, the plant's CAN nodes and the Jetson no
 (:func:`make_control_law`, :func:`make_plant`, :func:`make_sensors`). Nothing here drives
 time or does I/O of its own.
 
-Seeds: stream ``seed·8 + n`` for the n-th random process (1 model uncertainty, 2
-Gauss–Markov, 3–5 sensors, 6 UART jitter, 7 CAN faults), so adding one never shifts another.
+Seeds: stream ``seed·8 + n`` for the n-th random process (0 the DVL, 1 model uncertainty,
+2 Gauss–Markov, 3–5 sensors, 6 UART jitter, 7 CAN faults), so adding one never shifts another.
 The i-th scheduled fault (:mod:`hil_bridge.faults`) draws from ``default_rng([seed, 16 + i])``.
 """
 
@@ -19,7 +19,7 @@ import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any, Protocol, cast
 
 import numpy as np
 
@@ -28,6 +28,7 @@ from firmware_py.jetson.planner import Planner
 from firmware_py.reference.params import ControllerKind, ControllerParams, NominalModel
 from firmware_py.stm32.app import AppConfig, FirmwareApp
 from firmware_py.stm32.binding import FixedControlLaw
+from firmware_py.stm32.c_app import CFirmwareApp
 from firmware_py.stm32.c_law import CControlChain, CControlLaw
 from firmware_py.stm32.chain import FixedControlChain
 from firmware_py.stm32.hal import CanPort, Clock, Hal, NvStorage, SerialPort
@@ -46,6 +47,8 @@ from sim_plant.plant import Plant
 from sim_plant.sensors import (
     DepthReading,
     DepthSensor,
+    Dvl,
+    DvlReading,
     Imu,
     ImuReading,
     PositionFix,
@@ -115,16 +118,18 @@ def make_plant(cfg: Config, planner: Planner) -> Plant:
 
 @dataclass
 class Sensors:
-    """The robot's three sensors (the in-process loop holds their last readings)."""
+    """The robot's sensors (the in-process loop holds their last readings)."""
 
     position: Sensor[PositionReading]
     depth: Sensor[DepthReading]
-    imu: Sensor[ImuReading]
+    imu: Sensor[ImuReading]  # yaw and yaw rate
+    dvl: Sensor[DvlReading]  # surge and heave velocity (the BSC baseline's feedback)
     last: dict[str, Any] = field(default_factory=dict)
 
 
 def make_sensors(cfg: Config) -> Sensors:
-    """Position fix, depth and IMU yaw, with the scenario's periods and noise."""
+    """Position fix, depth, IMU yaw and yaw rate, and DVL, with the scenario's periods,
+    noise and resolution."""
     s, seed = cfg.sensors, cfg.seed
     return Sensors(
         position=PositionFix(
@@ -142,6 +147,17 @@ def make_sensors(cfg: Config) -> Sensors:
         imu=Imu(
             SensorParams(noise_std=s.yaw_noise_rad, quantization=s.yaw_quantization_rad),
             seed=seed * 8 + 5,
+            yaw_rate=True,
+            rate_noise_std=s.yaw_rate_noise_rad_s,
+            rate_quantization=s.yaw_rate_quantization_rad_s,
+        ),
+        dvl=Dvl(
+            SensorParams(
+                period_us=s.dvl_period_us,
+                noise_std=s.dvl_noise_m_s,
+                quantization=s.dvl_quantization_m_s,
+            ),
+            seed=seed * 8,
         ),
     )
 
@@ -222,6 +238,8 @@ def app_config(cfg: Config) -> AppConfig:
         signing=signing_config(cfg),
         send_tau_frame=cfg.actuators == "ideal",
         session_start=session_start(cfg),
+        # the BSC baseline has no observer: it needs the DVL's velocities to run
+        velocity_required=cfg.controller == "bsc",
     )
 
 
@@ -230,7 +248,21 @@ def build_firmware(cfg: Config, hal: Hal) -> FirmwareApp:
     A HAL without persistent storage gets the STM32's (:func:`make_storage`)."""
     if hal.nv is None:
         hal.nv = make_storage(cfg, "stm32")
-    return FirmwareApp(hal, lambda: make_control_law(cfg), app_config(cfg))
+    return FIRMWARE_APPS[cfg.firmware](hal, lambda: make_control_law(cfg), app_config(cfg))
+
+
+def _c_app(hal: Hal, factory: Callable[[], TickFirmware], app_cfg: AppConfig) -> FirmwareApp:
+    """The whole STM32 app in C (firmware_c/src/app.c): FirmwareApp's interface, duck-typed."""
+    return cast(FirmwareApp, CFirmwareApp(hal, factory, app_cfg))
+
+
+# the firmware app each ``firmware`` runs: the Python app around the float or fixed-point law,
+# or the C app with its C law
+FIRMWARE_APPS: dict[str, Callable[[Hal, Callable[[], TickFirmware], AppConfig], FirmwareApp]] = {
+    "float": FirmwareApp,
+    "fixed": FirmwareApp,
+    "c": _c_app,
+}
 
 
 # --- the world: plant nodes, Jetson, ground station ---------------------------------------------
@@ -246,6 +278,7 @@ class WorldPorts:
     imu_can: CanPort
     depth_can: CanPort
     gcs: GcsEndpoint | None = None  # the ground-station endpoint, if any
+    dvl_can: CanPort = field(kw_only=True)  # the DVL node's CAN port (named: it came last)
     jetson_clock: Clock | None = None  # the Jetson's own clock (None: ``clock``)
     jetson_nv: NvStorage | None = None  # the Jetson's persistent storage (kept over restarts)
 
@@ -318,9 +351,11 @@ def build_world(cfg: Config, ports: WorldPorts, faults: WorldFaults | None = Non
         imu=sensors.imu,
         depth=sensors.depth,
         fix=sensors.position,
+        dvl=sensors.dvl,
         act_port=ports.act_can,
         imu_port=ports.imu_can,
         depth_port=ports.depth_can,
+        dvl_port=ports.dvl_can,
         ideal_actuators=cfg.actuators == "ideal",
         on_fix=jetson.set_fix,
         pwm_verifier=make_pwm_verifier(cfg, act_store),

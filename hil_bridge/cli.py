@@ -89,8 +89,20 @@ class Terminated(BaseException):
         self.signum = signum
 
 
+# The signal a handler of ours turned into an exception. An exception raised from a signal
+# handler lands at whatever bytecode runs then, and one that lands where Python cannot pass
+# it on (a finalizer, an import's clean-up) is lost; main then still reports the signal.
+_signalled: list[int] = []
+
+
 def _raise_terminated(signum: int, frame: FrameType | None) -> None:
+    _signalled.append(signum)
     raise Terminated(signum)
+
+
+def _raise_interrupt(signum: int, frame: FrameType | None) -> None:
+    _signalled.append(signum)
+    raise KeyboardInterrupt
 
 
 @contextlib.contextmanager
@@ -100,14 +112,15 @@ def _sigterm_raises() -> Iterator[None]:
     A mode that records installs its own handler for its run (finishing the file first);
     a handler already installed by whoever embeds :func:`main` is left alone.
     """
+    previous_int: Any = None
     try:
         installed = signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
         if installed:
             signal.signal(signal.SIGTERM, _raise_terminated)
-        if signal.getsignal(signal.SIGINT) is signal.SIG_DFL:
-            # a parent left Ctrl-C at its default action (death by signal, no message):
-            # Python's own handler turns it into KeyboardInterrupt, which ends in one line
-            signal.signal(signal.SIGINT, signal.default_int_handler)
+        if signal.getsignal(signal.SIGINT) in (signal.SIG_DFL, signal.default_int_handler):
+            # Python's own KeyboardInterrupt (also where a parent left Ctrl-C at its default
+            # action: death by signal, no message), remembered as _raise_terminated does
+            previous_int = signal.signal(signal.SIGINT, _raise_interrupt)
     except ValueError:  # not the main thread: signals cannot be handled here
         installed = False
     try:
@@ -115,6 +128,8 @@ def _sigterm_raises() -> Iterator[None]:
     finally:
         if installed:
             signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        if previous_int is not None:
+            signal.signal(signal.SIGINT, previous_int)
 
 
 class Parser(argparse.ArgumentParser):
@@ -233,11 +248,16 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _main(args_in: list[str]) -> int:
     command = command_name(args_in)
     label = f"{PROG} {command}" if command else PROG
+    _signalled.clear()
     try:
         args = parse(args_in)
         with _sigterm_raises():
             code: int = args.handler(args)
         sys.stdout.flush()  # a closed pipe is reported here, not at interpreter exit
+        if _signalled:  # the signal's exception was lost on the way: the signal still ends it
+            signum = _signalled[0]
+            reason = "interrupted" if signum == signal.SIGINT else f"terminated by signal {signum}"
+            return _fail(label, reason, 128 + signum)
     except ParserExit as stop:
         return stop.status
     except KeyboardInterrupt:

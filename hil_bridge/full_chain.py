@@ -11,25 +11,32 @@ nominal damping, b the nominal input gain (the reference's acceleration, zero on
 spiral and on the raster's legs, is left out). Where that force is beyond the capacity, no
 control law can track: physics; where the achieved τ falls short of a command inside the
 capacity, or capacity is lost to the chain's own switching, the chain is at fault.
+
+Every mode writes summary.json's ``allocation`` section with :func:`allocation_section`
+and the per-tick demand (``fig_demand_capacity.png``) with :func:`capacity_rows` and
+:func:`demand_from_rows`, from the laws a :class:`LawLog` saw the firmware start.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
-from typing import Any
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from firmware_py.reference.params import NominalModel
 from firmware_py.stm32.allocation import AllocParams, heave_capacity
-from firmware_py.stm32.chain import FixedControlChain, LesoInput
+from firmware_py.stm32.chain import CapacitySample, FixedControlChain, LesoInput
 from firmware_py.tick import TickFirmware
 from hil_bridge import assembly
 from hil_bridge.config import Config
 from hil_bridge.errors import BridgeError
 from hil_bridge.summary import RunResult
-from hil_bridge.timeseries import FloatArray
+from hil_bridge.timeseries import FloatArray, TimeSeries
+
+if TYPE_CHECKING:
+    from firmware_py.stm32.app import FirmwareApp
 
 # The allocation before the reversal hold: one tick without memory, and heave allowed to
 # fall 0.05 N short before surge is given up (the "before" rows).
@@ -58,25 +65,156 @@ def chain_law(
 def demand_series(result: RunResult, chain: FixedControlChain) -> dict[str, FloatArray]:
     """Per tick [N, N·m]: ``t_s``; for c in u, w, r ``tau_c`` (bounded command),
     ``tau_c_alloc`` (achieved by the allocation), ``cap_c`` (capacity) and ``dist_c``
-    (−f_c(v_ref)/b_c, the force tracking the reference takes against the disturbance)."""
+    (−f_c(v_ref)/b_c, the force tracking the reference takes against the disturbance), of
+    an in-process run whose law was ``chain`` (one sample per tick)."""
     trace = chain.capacity_trace
     if trace is None:
         raise BridgeError("the chain was built without record_capacity=True")
-    ts = result.series
-    n = min(ts.rows, len(trace))
-    nominal: NominalModel = assembly.make_controller_params(result.scenario).model
+    n = min(result.series.rows, len(trace))
+    return demand_from_rows(result.series, result.scenario, _sample_rows(trace[:n]))
+
+
+# --- every mode: the laws the firmware ran, their allocation section, the per-tick demand ---
+
+# The columns of :func:`capacity_rows`: bounded command, achieved τ, capacity [N, N, N·m].
+CAPACITY_COLUMNS = tuple(f"{k}_{c}" for k in ("tau", "alloc", "cap") for c in CHANNELS)
+
+
+@dataclass
+class LawLog:
+    """The control laws a firmware app started, in order (it starts a fresh one each time it
+    enters TRACKING); every full chain among them records its demand against capacity."""
+
+    laws: list[TickFirmware] = field(default_factory=list)
+
+    def watch(self, app: FirmwareApp) -> None:
+        """Log every law ``app`` starts from now on (call again for an app that replaces it)."""
+        make = app.control_factory
+
+        def started() -> TickFirmware:
+            law = make()
+            record_demand(law)
+            self.laws.append(law)
+            return law
+
+        app.control_factory = started
+
+
+def record_demand(law: TickFirmware) -> None:
+    """Make a full chain that does not yet keep one keep its per-tick capacity samples
+    (telemetry at the edge: the control path never reads them)."""
+    if isinstance(law, FixedControlChain) and law.capacity_trace is None:
+        law.capacity_trace = []
+
+
+def _chains(laws: Iterable[object]) -> list[FixedControlChain]:
+    return [law for law in laws if isinstance(law, FixedControlChain)]
+
+
+# How the per-axis entries of ``demand_vs_capacity`` combine over successive laws.
+_AXIS_MAX = frozenset({"peak_command", "peak_bounded", "peak_achieved", "shortfall_max"})
+_AXIS_MIN = frozenset({"capacity_min"})
+_AXIS_MEAN = frozenset({"capacity_mean", "over_capacity_fraction", "shortfall_mean"})
+
+
+def allocation_section(laws: Sequence[object], ticks: int) -> dict[str, Any] | None:
+    """summary.json's ``allocation`` section over every law the firmware ran (in every mode).
+
+    None without a full chain. One law (the in-process mode, a run without a restart):
+    its :meth:`~firmware_py.stm32.chain.FixedControlChain.allocation_report` over ``ticks``,
+    the run's ticks. Several (the firmware re-entered TRACKING): counters summed, peaks and
+    minima over all, means and fractions weighted by the ticks each law ran, and
+    ``fraction_reduced`` over ``ticks``.
+    """
+    chains = _chains(laws)
+    reports: list[dict[str, Any]] = [c.allocation_report(ticks) for c in chains]
+    if len(chains) <= 1:
+        return reports[0] if reports else None
+    weights = []
+    for c in chains:
+        if c.capacity_trace is None:
+            raise BridgeError("merging the laws' allocation needs record_capacity=True")
+        weights.append(len(c.capacity_trace))
+    ran = [(r, n) for r, n in zip(reports, weights, strict=True) if n > 0] or [(reports[0], 1)]
+    out: dict[str, Any] = {}
+    for key, value in reports[0].items():
+        if key == "demand_vs_capacity":
+            out[key] = {ch: _merge_axis([(r[key][ch], n) for r, n in ran]) for ch in value}
+        elif key != "fraction_reduced":
+            out[key] = sum(int(r[key]) for r in reports)
+        else:
+            out[key] = None  # below, once ticks_reduced is summed
+    out["fraction_reduced"] = out["ticks_reduced"] / ticks if ticks else 0.0
+    return out
+
+
+def _merge_axis(parts: Sequence[tuple[dict[str, float], int]]) -> dict[str, float]:
+    total = sum(n for _, n in parts)
+    out: dict[str, float] = {}
+    for key in parts[0][0]:
+        values = [p[key] for p, _ in parts]
+        if key in _AXIS_MAX:
+            out[key] = max(values)
+        elif key in _AXIS_MIN:
+            out[key] = min(values)
+        elif key in _AXIS_MEAN:
+            out[key] = sum(p[key] * n for p, n in parts) / total
+        else:
+            raise BridgeError(f"no rule to merge the allocation's per-axis entry {key!r}")
+    return out
+
+
+def _sample_rows(samples: Sequence[CapacitySample]) -> FloatArray:
+    """One row of :data:`CAPACITY_COLUMNS` per sample."""
+    rows = np.empty((len(samples), len(CAPACITY_COLUMNS)))
+    for i, name in enumerate(("tau_u", "tau_w", "tau_r")):
+        rows[:, i] = [getattr(s.bounded, name) for s in samples]
+        rows[:, 3 + i] = [getattr(s.achieved, name) for s in samples]
+        rows[:, 6 + i] = [getattr(s.capacity, name) for s in samples]
+    return rows
+
+
+def capacity_rows(laws: Sequence[object], ran: Sequence[bool]) -> FloatArray | None:
+    """Per run tick, :data:`CAPACITY_COLUMNS` [N, N, N·m]; NaN where no law ran.
+
+    ``ran[k]``: the firmware's law ran at tick k (a control result). The laws' samples,
+    in the order the laws started, are those ticks in order. None without a full chain.
+    """
+    chains = _chains(laws)
+    if not chains:
+        return None
+    samples: list[CapacitySample] = []
+    for c in chains:
+        if c.capacity_trace is None:
+            raise BridgeError("the chain was built without record_capacity=True")
+        samples.extend(c.capacity_trace)
+    ticks = np.flatnonzero(np.asarray(ran, dtype=bool))
+    if ticks.size != len(samples):
+        raise BridgeError(
+            f"{len(samples)} capacity samples for {ticks.size} ticks the law ran: "
+            "a law ran outside the log"
+        )
+    out = np.full((len(ran), len(CAPACITY_COLUMNS)), np.nan)
+    if samples:
+        out[ticks] = _sample_rows(samples)
+    return out
+
+
+def demand_from_rows(ts: TimeSeries, cfg: Config, rows: FloatArray) -> dict[str, FloatArray]:
+    """:func:`demand_series`'s columns from a run's time series and its
+    :func:`capacity_rows` (NaN where the law did not run), over their common ticks."""
+    n = min(ts.rows, rows.shape[0])
+    nominal: NominalModel = assembly.make_controller_params(cfg).model
     model = {  # input gain, linear and quadratic damping (SPEC §1), velocity columns
         "u": (nominal.a3, nominal.a1, nominal.a2, "u", "u_ref"),
         "w": (nominal.c3, nominal.c1, nominal.c2, "w", "w_ref"),
         "r": (nominal.b3, nominal.b1, nominal.b2, "r", "r_ref"),
     }
-    names = {"u": "tau_u", "w": "tau_w", "r": "tau_r"}
     out: dict[str, FloatArray] = {"t_s": ts.col("t_s")[:n].copy()}
-    for c in CHANNELS:
-        name = names[c]
-        out[f"tau_{c}"] = np.array([getattr(s.bounded, name) for s in trace[:n]])
-        out[f"tau_{c}_alloc"] = np.array([getattr(s.achieved, name) for s in trace[:n]])
-        out[f"cap_{c}"] = np.array([getattr(s.capacity, name) for s in trace[:n]])
+    for i, c in enumerate(CHANNELS):
+        out[f"tau_{c}"] = rows[:n, i].copy()
+        out[f"tau_{c}_alloc"] = rows[:n, 3 + i].copy()
+        out[f"cap_{c}"] = rows[:n, 6 + i].copy()
         b, lin, quad, vel, vel_ref = model[c]
         v, v_ref = ts.col(vel)[:n], ts.col(vel_ref)[:n]
         damping = lin * (v_ref - v) + quad * (v_ref * np.abs(v_ref) - v * np.abs(v))

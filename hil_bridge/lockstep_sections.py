@@ -1,8 +1,9 @@
-"""The summary sections only the lockstep mode's emulated links can fill.
+"""The summary sections the lockstep mode reads from the rig it built.
 
 ``timing`` (freshness of every input, bytes and bits per tick against the 0.02 s budgets,
 the PWM deadline, violations) and ``links`` (bytes, frames and receiver errors per
-direction, the bus's node counters), read from the rig the lockstep mode built.
+direction, the bus's node counters), which only the emulated links can fill; and
+``allocation`` (the full chain's demand against capacity, as every mode writes it).
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ from dataclasses import asdict
 from typing import Any
 
 from firmware_py.stm32.app import State
+from hil_bridge import full_chain
 from hil_bridge.summary import (
     CanBudget,
     CanLink,
@@ -25,6 +27,7 @@ from hil_bridge.summary import (
     static_budget,
     with_schedule,
 )
+from hil_bridge.timeseries import FloatArray, TimeSeries
 from protocols.timing import can_budget_bits, uart_budget_bytes
 
 LockstepRig = Any  # hil_bridge.modes.lockstep.LockstepRig (the modes are imported by commands only)
@@ -121,3 +124,16 @@ def link_section(rig: LockstepRig) -> Links:
             plant_rx_errors=nonzero_errors(rig.plant_node.rx.totals().as_dict()),
         ),
     )
+
+
+def allocation_section(
+    rig: LockstepRig, ts: TimeSeries
+) -> tuple[dict[str, Any] | None, dict[str, FloatArray] | None]:
+    """The ``allocation`` section and the per-tick demand against capacity over every law
+    the firmware ran (None, None without the full actuator chain)."""
+    laws = rig.laws.laws
+    rows = full_chain.capacity_rows(laws, [r.result is not None for r in rig.reports])
+    if rows is None:
+        return None, None
+    section = full_chain.allocation_section(laws, ts.rows)
+    return section, full_chain.demand_from_rows(ts, rig.scn, rows)

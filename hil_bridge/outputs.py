@@ -115,9 +115,14 @@ def write_run(result: RunResult, out: Path) -> list[Path]:
 
         series = {name: result.series.col(name) for name in result.series.index}
         title = (
-            f"{cfg.name}: {cfg.controller}, {cfg.firmware} firmware, {cfg.mode}, β = {cfg.beta:g}"
+            f"{cfg.name}: {cfg.controller}, {cfg.firmware} firmware, {cfg.actuators} actuators, "
+            f"{cfg.mode}, β = {cfg.beta:g}"
         )
-        written.extend(figures.run_figures(series, out, title, CONTROL_PERIOD_S))
+        written.extend(
+            figures.run_figures(
+                series, out, title, CONTROL_PERIOD_S, settle_s=cfg.settle_s, demand=result.demand
+            )
+        )
     return written
 
 

@@ -1,7 +1,10 @@
 """The plant's side of the links: sensor nodes and the actuator node on the CAN bus.
 
-- IMU node: samples the plant's yaw every period, sends IMU_YAW (raw 1e-4 rad) and IMU_HB;
-- depth node: samples the depth, sends DEPTH (raw mm) and DEPTH_HB;
+- IMU node: samples the plant's yaw and yaw rate every period, sends IMU_YAW (raw 1e-4 rad,
+  1e-4 rad/s) and IMU_HB;
+- depth node: samples the depth, sends DEPTH (raw 0.1 mm) and DEPTH_HB;
+- DVL node: samples the surge and heave velocities over ground, sends DVL_VEL (raw
+  1e-4 m/s) and DVL_HB;
 - actuator node: receives PWM_CMD_0..4 (and TAU_ACHIEVED for the ideal-actuator rehearsal),
   holds them until the tick's PWM_AUTH verifies them (:mod:`protocols.secoc`: a spoofed or
   replayed command never moves an actuator; a failure sets ACT_HB FaultFlags bit 4 and
@@ -10,8 +13,9 @@
   more than ``COMMAND_TIMEOUT_US`` it goes neutral on its own (ESCs 1500 µs, servos in their
   failsafe pose; τ = 0 with ideal actuators); neutral for more than a period, its ACT_HB
   says so (State 2, FaultFlags bit 0);
-- the sensor nodes saturate a reading to their field's range (the DBC's [min, max]); a
-  reading that is not a number (NaN, ±Inf) goes out as the field's invalid marker — the
+- the sensor nodes scale a reading by its signal's DBC scale (the LSB) and saturate it to
+  the field's range (the DBC's [min, max]); a value that is not a number (NaN, ±Inf) goes
+  out as the field's invalid marker — the
   extreme of its raw type, outside the DBC range (NaN and +Inf the largest, −Inf the
   smallest), so the receiver refuses it and the firmware sees "no reading" — and the next
   heartbeat reports the fault (State 3, FaultFlags bit 3);
@@ -26,7 +30,7 @@ often the node is polled.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 
 from firmware_py.signals import CONTROL_PERIOD_US
@@ -34,15 +38,20 @@ from firmware_py.stm32.hal import CanPort
 from firmware_py.stm32.pwm import PwmParams, failsafe_frame
 from hil_bridge.ports.can_emulated import EmulatedCanNode
 from hil_bridge.ports.nvstorage import StoredSigningTime
-from protocols.can_codec import CanReceiver, CanTransmitter, DecodedCanFrame, e2e_crc, merge_pwm
+from protocols.can_codec import (
+    CanReceiver,
+    CanTransmitter,
+    DecodedCanFrame,
+    SignalLayout,
+    e2e_crc,
+    merge_pwm,
+)
 from protocols.frames import CanFrame
 from protocols.secoc import AUTH_FRAME, PwmVerifier
 from sim_plant.dynamics import PlantState
 from sim_plant.plant import Plant
-from sim_plant.sensors import DepthReading, ImuReading, PositionReading, Sensor
+from sim_plant.sensors import DepthReading, DvlReading, ImuReading, PositionReading, Sensor
 
-YAW_LSB_RAD = 1e-4  # [rad] IMU_YAW.Yaw raw unit
-DEPTH_LSB_M = 1e-3  # [m] DEPTH.Depth raw unit
 TAU_FORCE_LSB_N = 2.0**-12  # [N] TAU_ACHIEVED.TauU raw unit
 TAU_HEAVE_LSB_N = 2.0**-16  # [N] TAU_ACHIEVED.TauW raw unit
 TAU_MOMENT_LSB_NM = 2.0**-15  # [N·m] TAU_ACHIEVED.TauR raw unit
@@ -70,7 +79,9 @@ class PlantNodeStats:
     arrival_by_tick: dict[int, int] = field(default_factory=dict)  # STM32 tick → arrival [µs]
     command_timeouts: int = 0  # times the actuator node went neutral for lack of commands
     neutral_since_us: list[int] = field(default_factory=list)  # [µs] when each began
-    invalid_readings: dict[str, int] = field(default_factory=lambda: {"yaw": 0, "depth": 0})
+    invalid_readings: dict[str, int] = field(
+        default_factory=lambda: {"yaw": 0, "depth": 0, "velocity": 0}
+    )
 
 
 StepHook = Callable[
@@ -89,9 +100,11 @@ class PlantNode:
         imu: Sensor[ImuReading],
         depth: Sensor[DepthReading],
         fix: Sensor[PositionReading],
+        dvl: Sensor[DvlReading],
         act_port: CanPort,
         imu_port: CanPort,
         depth_port: CanPort,
+        dvl_port: CanPort,
         ideal_actuators: bool,
         on_fix: Callable[[int, float, float, float], None],
         pwm_verifier: PwmVerifier | None = None,
@@ -102,8 +115,9 @@ class PlantNode:
         self.pwm_verifier = pwm_verifier
         self.signing_store = signing_store  # the verifier's clock, persisted
         self._auth_failures = 0  # command sets refused at the last heartbeat
-        self.imu, self.depth_sensor, self.fix_sensor = imu, depth, fix
+        self.imu, self.depth_sensor, self.fix_sensor, self.dvl = imu, depth, fix, dvl
         self.act_port, self.imu_port, self.depth_port = act_port, imu_port, depth_port
+        self.dvl_port = dvl_port
         self.ideal = ideal_actuators
         self.on_fix = on_fix
         self.rx = CanReceiver(
@@ -130,14 +144,13 @@ class PlantNode:
         self.step_hook: StepHook | None = None
         self._last_command_us: int | None = None  # [µs] arrival of the newest command frame
         self.neutral = False  # the actuator node's own failsafe (commands timed out)
-        self._invalid = {"yaw": False, "depth": False}  # a bad reading since the heartbeat
+        # a bad reading since the heartbeat, per sensor node
+        self._invalid = {"yaw": False, "depth": False, "velocity": False}
         db = self.tx.database
         self._auth_id = db.message(AUTH_FRAME).frame_id
         self._authenticated_ids = frozenset(
             {self._auth_id, *(m.frame_id for m in db.authenticated_by(AUTH_FRAME))}
         )
-        self._yaw_signal = db.message("IMU_YAW").signal("Yaw")
-        self._depth_signal = db.message("DEPTH").signal("Depth")
 
     def _advance_to(self, t_us: int) -> None:
         """Integrate to ``t_us`` (down to the substep grid), going neutral on the way at the
@@ -227,10 +240,15 @@ class PlantNode:
         s = self.plant.state
         imu = self.imu.sample(now_us, s)
         if imu is not None:
-            self.imu_port.send(*self._reading("IMU_YAW", "yaw", imu.yaw / YAW_LSB_RAD, [0, 0]))
+            # an IMU set not to report its rate sends 0 (only the BSC baseline reads it)
+            rate = 0.0 if imu.yaw_rate is None else imu.yaw_rate
+            self.imu_port.send(*self._reading("IMU_YAW", "yaw", (imu.yaw, rate)))
         dep = self.depth_sensor.sample(now_us, s)
         if dep is not None:
-            self.depth_port.send(*self._reading("DEPTH", "depth", dep.depth / DEPTH_LSB_M, [0]))
+            self.depth_port.send(*self._reading("DEPTH", "depth", (dep.depth,)))
+        vel = self.dvl.sample(now_us, s)
+        if vel is not None:
+            self.dvl_port.send(*self._reading("DVL_VEL", "velocity", (vel.u, vel.w)))
         fix = self.fix_sensor.sample(now_us, s)
         if fix is not None:
             self.on_fix(fix.t_us, fix.x, fix.y, s.z)
@@ -250,29 +268,38 @@ class PlantNode:
                 ("ACT_HB", self.act_port, act, rx_errors),
                 ("IMU_HB", self.imu_port, self._sensor_health("yaw"), 0),
                 ("DEPTH_HB", self.depth_port, self._sensor_health("depth"), 0),
+                ("DVL_HB", self.dvl_port, self._sensor_health("velocity"), 0),
             ):
                 raw = {"State": state, "FaultFlags": flags, "RxErrors": errors}
                 port.send(*self.tx.frame(name, raw))
         self._tick += 1
         return s
 
-    def _reading(
-        self, message: str, sensor: str, scaled: float, raw: list[int]
-    ) -> tuple[int, bytes]:
-        """The frame of one reading (``scaled``: in raw LSBs; ``raw``: the frame's signals
-        with the value first): saturated to the field, or the invalid marker."""
-        sig = self._yaw_signal if sensor == "yaw" else self._depth_signal
-        if math.isfinite(scaled):
-            raw[0] = min(max(round(scaled), sig.raw_min), sig.raw_max)
-            return self.tx.frame(message, raw)
+    def _reading(self, message: str, sensor: str, values: Sequence[float]) -> tuple[int, bytes]:
+        """The frame of one reading: ``values`` are its signals' physical values in the
+        frame's signal order, each scaled by its LSB (half to even) and saturated to its
+        field, or the field's invalid marker when it is not a number (the node then flags
+        ``sensor`` faulty in its next heartbeat)."""
+        layout = self.tx.database.message(message)
+        raw: list[int] = []
+        markers: list[tuple[SignalLayout, int]] = []
+        for sig, v in zip(layout.signals, values, strict=True):
+            scaled = v / sig.scale
+            if math.isfinite(scaled):
+                raw.append(min(max(round(scaled), sig.raw_min), sig.raw_max))
+                continue
+            top = 1 << (sig.length - 1)
+            markers.append((sig, -top if scaled < 0 else top - 1))  # −Inf: the smallest
+            raw.append(0)
+        fid, data = self.tx.frame(message, raw)  # the counter advances as for any frame
+        if not markers:
+            return fid, data
         self._invalid[sensor] = True
         self.stats.invalid_readings[sensor] += 1
-        top = 1 << (sig.length - 1)
-        marker = -top if scaled < 0 else top - 1  # −Inf: the smallest; NaN, +Inf: the largest
-        fid, data = self.tx.frame(message, raw)  # the counter advances as for any frame
-        word = int.from_bytes(data, "little") & ~(sig.mask << sig.start)
-        body = (word | ((marker & sig.mask) << sig.start)).to_bytes(len(data), "little")[1:]
-        layout = self.tx.database.message(message)
+        word = int.from_bytes(data, "little")
+        for sig, marker in markers:
+            word = (word & ~(sig.mask << sig.start)) | ((marker & sig.mask) << sig.start)
+        body = word.to_bytes(len(data), "little")[1:]
         return fid, bytes((e2e_crc(layout.data_id, body),)) + body
 
     def _safe(self, now_us: int) -> bool:

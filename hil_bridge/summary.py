@@ -9,7 +9,8 @@ mode with no links (the
 in-process loop) reports ``timing``, ``links`` and ``firmware_state`` as null. Facts that
 only one mode has live in one sub-section named after it (``realtime``: wall-clock jitter,
 missed periods, compute times, the processes' transports), absent in the other modes.
-``allocation`` is present for the full actuator chain only.
+``allocation`` is present for the full actuator chain only, in every mode
+(:func:`hil_bridge.full_chain.allocation_section`).
 
 A summary is a pure function of the scenario and its seed in lockstep and in process:
 two runs give identical bytes.
@@ -28,7 +29,7 @@ from firmware_py.signals import CONTROL_PERIOD_S
 from hil_bridge import assembly, metrics
 from hil_bridge.config import Config
 from hil_bridge.faults.records import FaultRecord
-from hil_bridge.timeseries import TimeSeries
+from hil_bridge.timeseries import FloatArray, TimeSeries
 from protocols import budget
 
 INPUTS = ("reference", "fix", "yaw", "depth")  # the firmware's inputs, in TickReport order
@@ -195,6 +196,9 @@ class RunResult:
     series: TimeSeries
     summary: RunSummary
     wall_s: float  # [s] wall time of the tick loop
+    # per tick, the full chain's demand against capacity (hil_bridge.full_chain.demand_from_rows):
+    # fig_demand_capacity.png's data, None where the mode has none
+    demand: dict[str, FloatArray] | None = None
 
 
 def summarize(cfg: Config, ts: TimeSeries, mode: str) -> RunSummary:

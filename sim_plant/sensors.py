@@ -1,4 +1,4 @@
-"""Sensor models: global position fix, pressure (depth) sensor, IMU yaw.
+"""Sensor models: global position fix, pressure (depth) sensor, IMU yaw and yaw rate, DVL.
 
 Each sensor samples the true state on its own grid t_k = offset + k · period, adds
 seeded Gaussian noise, quantizes, and delivers the reading ``latency_us`` later. The
@@ -102,6 +102,15 @@ class ImuReading:
     t_us: int  # [µs] measurement time
     yaw: float  # [rad] in (-π, π]
     yaw_rate: float | None  # [rad/s] None when the IMU is set not to report it
+
+
+@dataclass(frozen=True, slots=True)
+class DvlReading:
+    """Doppler velocity log (bottom track): body velocities over ground."""
+
+    t_us: int  # [µs] measurement time
+    u: float  # [m/s] surge (body)
+    w: float  # [m/s] heave (z up)
 
 
 R = TypeVar("R")
@@ -215,3 +224,15 @@ class Imu(_SampledSensor[ImuReading]):
         if self.yaw_rate:
             rate = quantize(truth.r + self._noise(self.rate_noise_std), self.rate_quantization)
         return ImuReading(t_us, yaw, rate)
+
+
+class Dvl(_SampledSensor[DvlReading]):
+    """Doppler velocity log in bottom-track mode: the body velocities over ground u (surge)
+    and w (heave, z up), the same noise and resolution on both axes (the plant has no sway).
+    The BSC baseline's velocity feedback (with the IMU's yaw rate)."""
+
+    def _measure(self, t_us: int, truth: PlantState) -> DvlReading:
+        p = self.params
+        u = quantize(truth.u + self._noise(p.noise_std), p.quantization)
+        w = quantize(truth.w + self._noise(p.noise_std), p.quantization)
+        return DvlReading(t_us, u, w)

@@ -46,6 +46,7 @@ API size_t tasr_sizeof_meas(void) { return sizeof(tasr_meas_q_t); }
 API size_t tasr_sizeof_ref(void) { return sizeof(tasr_ref_q_t); }
 API size_t tasr_sizeof_alloc_params(void) { return sizeof(tasr_alloc_params_t); }
 API size_t tasr_sizeof_allocation(void) { return sizeof(tasr_allocation_t); }
+API size_t tasr_sizeof_branch_state(void) { return sizeof(tasr_branch_state_t); }
 API size_t tasr_sizeof_pwm_params(void) { return sizeof(tasr_pwm_params_t); }
 API size_t tasr_sizeof_chain_params(void) { return sizeof(tasr_chain_params_t); }
 API size_t tasr_sizeof_chain_state(void) { return sizeof(tasr_chain_state_t); }

@@ -195,8 +195,12 @@ static void jet(const tasr_alloc_params_t *q, int64_t h, int32_t r, int32_t *f_o
     *g_out = (int32_t)(h > 0 ? g : -g);
 }
 
-void tasr_allocate(const tasr_alloc_params_t *q, int32_t tau_u_q, int32_t tau_w_q,
-                   int32_t tau_r_q, uint32_t *sat, tasr_allocation_t *out)
+/* The allocation (allocation._allocate_q): with a branch state, the reversal hold applies.
+ * Sets *upper (the result is on the upper branch, |u| + |m| > 2 hc) and *contested (the
+ * surge command reached beyond the lower branch while heave was short there). */
+static void allocate_core(const tasr_alloc_params_t *q, const tasr_branch_state_t *state,
+                          int32_t tau_u_q, int32_t tau_w_q, int32_t tau_r_q, uint32_t *sat,
+                          tasr_allocation_t *out, int *upper, int *contested)
 {
     int ff = q->force_frac_bits;
     int mf = q->moment_frac_bits;
@@ -211,25 +215,43 @@ void tasr_allocate(const tasr_alloc_params_t *q, int32_t tau_u_q, int32_t tau_w_
     int64_t mu = abs64(m);
     int64_t s1 = abs64(u1);
     int64_t v_abs = abs64(v_cmd);
-    int sat_heave = 0;
+    int64_t hc2 = (int64_t)q->hc * 2;
+    int64_t s_lower = max64(0, hc2 - mu); /* the lower branch ends at |tau_u| = 2 hc - |m| */
     int64_t cap1 = capacity(q, s1, mu);
-    int64_t u;
-    int64_t v;
+    int64_t s;
+    int64_t v_ok;
     if (v_abs <= cap1 + TASR_ALLOC_TIE_LSB) { /* a rounding shortfall is a tie */
-        u = u1;
-        v = v_cmd;
+        s = s1;
+        v_ok = v_abs;
     } else if (q->heave_over_surge) { /* stage 3: heave before surge */
-        int64_t s_ok;
-        int64_t v_ok;
-        surge_for_heave(q, s1, mu, v_abs, &s_ok, &v_ok);
-        sat_heave = v_ok < v_abs;
-        u = u1 >= 0 ? s_ok : -s_ok;
-        v = v_cmd >= 0 ? v_ok : -v_ok;
+        surge_for_heave(q, s1, mu, v_abs, &s, &v_ok);
     } else { /* stage 3, the alternative: surge kept, heave clamped to what is left */
-        u = u1;
-        v = v_cmd >= 0 ? cap1 : -cap1;
-        sat_heave = 1;
+        s = s1;
+        v_ok = cap1;
     }
+    /* the reversal hold: surge would go to the upper branch (two jets reverse) while heave
+     * asks more than the lower branch's end gives */
+    int64_t h_lower = capacity(q, s_lower, mu);
+    *contested = q->heave_over_surge && 0 < s_lower && s_lower < s &&
+                 v_abs > h_lower + TASR_ALLOC_TIE_LSB;
+    if (*contested && state != 0 && !state->upper &&
+        state->held_ticks < q->reversal_hold_ticks) {
+        int64_t s_low;
+        int64_t v_low;
+        if (v_abs <= h_lower) {
+            s_low = s_lower;
+            v_low = v_abs;
+        } else {
+            surge_for_heave(q, s_lower, mu, v_abs, &s_low, &v_low);
+        }
+        if (v_low >= v_ok - TASR_ALLOC_HOLD_TIE_LSB) { /* held only where it costs no heave */
+            s = s_low;
+            v_ok = v_low;
+        }
+    }
+    int sat_heave = v_ok < v_abs;
+    int64_t u = u1 >= 0 ? s : -s;
+    int64_t v = v_cmd >= 0 ? v_ok : -v_ok;
     int64_t a12 = half_q(m - u); /* h1 - h2 */
     int64_t a34 = half_q(m + u); /* h3 - h4 */
     int64_t cap12 = pair_cap(q, a12);
@@ -266,5 +288,31 @@ void tasr_allocate(const tasr_alloc_params_t *q, int32_t tau_u_q, int32_t tau_w_
             q_count(&sat[TASR_ALLOC_SAT_YAW]);
         }
     }
+    *upper = abs64(u) + mu > hc2;
 }
 
+void tasr_allocate(const tasr_alloc_params_t *q, int32_t tau_u_q, int32_t tau_w_q,
+                   int32_t tau_r_q, uint32_t *sat, tasr_allocation_t *out)
+{
+    int upper;
+    int contested;
+    allocate_core(q, 0, tau_u_q, tau_w_q, tau_r_q, sat, out, &upper, &contested);
+}
+
+void tasr_allocate_step(const tasr_alloc_params_t *q, tasr_branch_state_t *state,
+                        int32_t tau_u_q, int32_t tau_w_q, int32_t tau_r_q, uint32_t *sat,
+                        tasr_allocation_t *out)
+{
+    int upper;
+    int contested;
+    allocate_core(q, state, tau_u_q, tau_w_q, tau_r_q, sat, out, &upper, &contested);
+    /* allocation.next_branch: the count saturates at the hold (no wrap) and restarts on a
+     * tick that is not contested, on the upper branch, or after one there */
+    if (upper || state->upper || !contested) {
+        state->held_ticks = 0;
+    } else {
+        int64_t held = (int64_t)state->held_ticks + 1;
+        state->held_ticks = (int32_t)min64(held, q->reversal_hold_ticks);
+    }
+    state->upper = upper;
+}

@@ -6,8 +6,8 @@ void tasr_chain_tick(const tasr_chain_params_t *p, tasr_chain_state_t *s, const 
                      uint16_t pulses[TASR_PWM_CHANNELS])
 {
     tasr_control_step(&p->law, &s->law, m, ref, out);
-    tasr_allocate(&p->alloc, out->tau_u, out->tau_w, out->tau_r,
-                  &s->counters[TASR_CHAIN_ALLOC_COUNTERS], alloc);
+    tasr_allocate_step(&p->alloc, &s->branch, out->tau_u, out->tau_w, out->tau_r,
+                       &s->counters[TASR_CHAIN_ALLOC_COUNTERS], alloc);
     if ((alloc->sat_surge || alloc->sat_heave || alloc->sat_yaw) &&
         s->allocation_reduced_ticks != UINT32_MAX) {
         s->allocation_reduced_ticks++;

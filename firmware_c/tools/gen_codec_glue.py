@@ -18,6 +18,17 @@ timestamp, out)``
 ``tasr_glue_mavlink_decode(frame, len, &msgid, payload)``
     ``mavlink_parse_char`` over a frame, then ``_decode`` into the struct.
 
+and, for the firmware app's CAN glue (``firmware_c/include/tasr/can_glue.h`` declares them):
+
+``tasr_glue_can_layouts[]``
+    per DBC message: frame id, DLC, E2E data id, cycle time, payload signal count, the
+    SecOC attributes (the DBC attributes cantools does not turn into code);
+``tasr_glue_can_pack_payload`` / ``tasr_glue_can_unpack_payload``
+    the payload signals (DBC order, E2E CRC and counter apart) through the generated
+    pack/unpack, the counter set and the CRC byte left 0;
+``tasr_glue_can_first_out_of_range(frame_id, raw)``
+    the first payload signal the generated ``*_is_in_range`` refuses, or −1.
+
 Usage: ``python gen_codec_glue.py OUT.c``
 """
 
@@ -28,7 +39,7 @@ from pathlib import Path
 
 from cantools.database.can.c_source import camel_to_snake_case
 
-from protocols.can_codec import load_cantools_database
+from protocols.can_codec import COUNTER_SIGNAL, CRC_SIGNAL, load_cantools_database, load_database
 from protocols.mavlink_codec import LINK_MESSAGES
 
 CAN_DB_NAME = "tasr_can"  # --database-name of cantools generate_c_source
@@ -72,6 +83,69 @@ def _can_part() -> list[str]:
         "",
     ]
     return pack + tail + unpack + tail + table
+
+
+def _can_app_part() -> list[str]:
+    """The layout table and the payload-only dispatchers of the app's CAN glue."""
+    db = load_cantools_database()
+    layouts = load_database().by_id
+    rows = []
+    pack = [
+        "int tasr_glue_can_pack_payload(uint32_t frame_id, uint8_t counter, const int64_t *raw,",
+        "                               uint8_t *dst, size_t size)",
+        "{",
+        "    switch (frame_id) {",
+    ]
+    unpack = [
+        "int tasr_glue_can_unpack_payload(uint32_t frame_id, const uint8_t *src, size_t size,",
+        "                                 int64_t *raw)",
+        "{",
+        "    switch (frame_id) {",
+    ]
+    rng = [
+        "int tasr_glue_can_first_out_of_range(uint32_t frame_id, const int64_t *raw)",
+        "{",
+        "    switch (frame_id) {",
+    ]
+    for msg in sorted(db.messages, key=lambda m: m.frame_id):
+        lay = layouts[msg.frame_id]
+        name = f"{CAN_DB_NAME}_{camel_to_snake_case(msg.name)}"
+        payload = [s for s in msg.signals if s.name not in (CRC_SIGNAL, COUNTER_SIGNAL)]
+        sigs = [camel_to_snake_case(s.name) for s in payload]
+        crc, ctr = camel_to_snake_case(CRC_SIGNAL), camel_to_snake_case(COUNTER_SIGNAL)
+        rows.append(
+            f"    {{{msg.frame_id}u, {lay.dlc}u, {lay.data_id}u, {lay.cycle_time_ms}u, "
+            f"{len(payload)}, {lay.authenticator}u, {lay.secoc_data_id}u, {lay.secoc_key_id}u}},"
+        )
+        pack += [f"    case {msg.frame_id}u: {{", f"        struct {name}_t m;"]
+        pack += [f"        m.{crc} = 0;", f"        m.{ctr} = counter;"]
+        pack += [f"        m.{s} = raw[{i}];" for i, s in enumerate(sigs)]
+        pack += [f"        return {name}_pack(dst, &m, size);", "    }"]
+        unpack += [f"    case {msg.frame_id}u: {{", f"        struct {name}_t m;"]
+        unpack += [
+            f"        if ({name}_unpack(&m, src, size) < 0) {{",
+            "            return -1;",
+            "        }",
+        ]
+        unpack += [f"        raw[{i}] = m.{s};" for i, s in enumerate(sigs)]
+        unpack += [f"        return {len(sigs)};", "    }"]
+        rng += [f"    case {msg.frame_id}u:"]
+        rng += [
+            f"        if (!{name}_{s}_is_in_range(raw[{i}])) {{\n"
+            f"            return {i};\n"
+            "        }"
+            for i, s in enumerate(sigs)
+        ]
+        rng += ["        return -1;"]
+    tail = ["    default:", "        return -1;", "    }", "}", ""]
+    table = [
+        "const tasr_glue_can_layout_t tasr_glue_can_layouts[] = {",
+        *rows,
+        "};",
+        f"const int tasr_glue_can_n_layouts = {len(rows)};",
+        "",
+    ]
+    return table + pack + tail + unpack + tail + rng + tail
 
 
 def _mavlink_part() -> list[str]:
@@ -158,9 +232,10 @@ def render() -> str:
         "",
         '#include "common/mavlink.h"',
         f'#include "{CAN_DB_NAME}.h"',
+        '#include "tasr/can_glue.h"',
         "",
     ]
-    return "\n".join(head + _can_part() + _mavlink_part())
+    return "\n".join(head + _can_part() + _can_app_part() + _mavlink_part())
 
 
 def main(argv: list[str]) -> int:

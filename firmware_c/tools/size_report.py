@@ -1,7 +1,8 @@
 """Print the STM32 image's flash and RAM use against the STM32F405's.
 
-Build step of ``make stm32``: reads the sections of the ELF (``arm-none-eabi-size -A``)
-and the size of the golden-vector input table (``arm-none-eabi-nm``), and prints one line
+Build step of ``make stm32`` and ``make stm32-app-image``: reads the sections of the ELF
+(``arm-none-eabi-size -A``) and the size of the data compiled in (``arm-none-eabi-nm``: the
+golden-vector input table, or the app image's recorded HAL traffic), and prints one line
 for flash and one for RAM:
 
     flash  372.1 KiB of 1024 KiB (36.3 %): firmware 31.2 KiB, golden-vector table 340.9 KiB
@@ -19,6 +20,11 @@ FLASH_KIB = 1024  # [KiB] STM32F405xG flash
 SRAM_KIB = 128  # [KiB] SRAM1 + SRAM2
 CCM_KIB = 64  # [KiB] core-coupled memory
 TABLE_SYMBOL = "target_inputs"  # the compiled-in golden-vector inputs
+# the app image's recorded ticks (tools/gen_app_replay.py)
+REPLAY_SYMBOLS = (
+    "replay_t_us", "replay_uart_at", "replay_uart", "replay_can_at", "replay_can",
+    "replay_accept_at", "replay_accept",
+)  # fmt: skip
 STACK_SYMBOL = "_stack_size"  # the linker script's stack reserve
 
 
@@ -54,6 +60,10 @@ def report(elf: str, prefix: str) -> str:
     s = sections(elf, prefix)
     flash = sum(s.get(n, 0) for n in (".isr_vector", ".text", ".ARM.exidx", ".data"))
     table = symbol_size(elf, prefix, TABLE_SYMBOL)
+    label = "golden-vector table"
+    if table == 0:
+        table = sum(symbol_size(elf, prefix, n) for n in REPLAY_SYMBOLS)
+        label = "recorded I/O" if table else label
     stack = symbol_size(elf, prefix, STACK_SYMBOL)
     sram = s.get(".data", 0) + s.get(".bss", 0)
     ccm = s.get(".ccm", 0)
@@ -63,7 +73,7 @@ def report(elf: str, prefix: str) -> str:
     return "\n".join(
         [
             f"flash  {flash / kib:.1f} KiB of {FLASH_KIB} KiB ({flash_pct:.1f} %):"
-            f" firmware {(flash - table) / kib:.1f} KiB, golden-vector table {table / kib:.1f} KiB",
+            f" firmware {(flash - table) / kib:.1f} KiB, {label} {table / kib:.1f} KiB",
             f"RAM    {sram / kib:.2f} KiB of {SRAM_KIB} KiB SRAM ({sram_pct:.1f} %)"
             f" + {stack / kib:.0f} KiB stack reserve; {ccm} B of {CCM_KIB} KiB CCM",
         ]

@@ -49,7 +49,8 @@ class Desired:
 class Velocities:
     """Body velocities (u, r, w) and lumped disturbances (f_u, f_r, f_w) fed to the inner loop.
 
-    For TDs-LESO-BSC these are the LESO's z2 and z3; for BSC the true velocities and zero.
+    For TDs-LESO-BSC these are the LESO's z2 and z3; for BSC the measured velocities (the
+    paper: the true ones) and zero.
     """
 
     u: float  # [m/s]
@@ -145,7 +146,7 @@ def leso_inner_loop(
 def bsc_inner_loop(
     g: BacksteppingGains, m: NominalModel, e: BodyErrors, d: Desired, v: Velocities
 ) -> tuple[float, float, float]:
-    """Eq. 34a-c (baseline BSC): true velocities and the nominal model, no observer.
+    """Eq. 34a-c (baseline BSC): measured velocities and the nominal model, no observer.
 
     u|u| replaces the paper's u² (SPEC §1), and b3 the misprinted h2 of Eq. 34b.
     """

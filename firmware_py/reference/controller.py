@@ -148,9 +148,9 @@ def control_step(
     xbar = x_bar(g, e, r_d)
 
     if kind is ControllerKind.BSC:
-        w_d_dot = ref.w_dot + g.k5 * (ref.w - m.w_true)  # ż_e = w_ref − w
+        w_d_dot = ref.w_dot + g.k5 * (ref.w - m.w)  # ż_e = w_ref − w
         d = Desired(xbar, u_d, u_d_dot, r_d, r_d_dot, w_d, w_d_dot)
-        tu, tw, tr = bsc_inner_loop(g, p.model, e, d, Velocities(m.u_true, m.r_true, m.w_true))
+        tu, tw, tr = bsc_inner_loop(g, p.model, e, d, Velocities(m.u, m.r, m.w))
     else:
         w_d_dot = ref.w_dot + g.k5 * (ref.w - lw.z2)  # SPEC §5: ẇ_d with the LESO's w
         d = Desired(xbar, u_d, u_d_dot, r_d, r_d_dot, w_d, w_d_dot)

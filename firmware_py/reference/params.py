@@ -18,7 +18,7 @@ class ControllerKind(enum.Enum):
 
     TDS_LESO_BSC = "tds-leso-bsc"  # the paper's proposed controller, Eq. 46 + TDs + LESO
     LESO_BSC = "leso-bsc"  # LESO + Eq. 46, derivatives by Eq. 26 / backward difference
-    BSC = "bsc"  # baseline Eq. 34: true velocities, nominal model, backward differences
+    BSC = "bsc"  # baseline Eq. 34: measured velocities, nominal model, backward differences
 
 
 def _positive(name: str, value: float) -> None:

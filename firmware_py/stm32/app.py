@@ -4,13 +4,13 @@ Per tick (called every 20,000 µs by the timer interrupt, here by the scheduler)
 
 1. the tick's timing: a tick missed since the last one, the independent watchdog;
 2. drain the UART (MAVLink 2 from the Jetson: reference stream, position fix, heartbeat,
-   COMMAND_LONG) and the CAN receive FIFO (IMU yaw, depth, node heartbeats); every bad frame
-   is dropped and counted by the codecs' receivers;
+   COMMAND_LONG) and the CAN receive FIFO (IMU yaw and yaw rate, depth, DVL velocities,
+   node heartbeats); every bad frame is dropped and counted by the codecs' receivers;
 3. judge every new sample (:mod:`firmware_py.stm32.health`): not a number, range, rate,
    innovation against the observer's prediction, stuck, depth against the fix's z; a
    refused sample is counted and replaced by the prediction, a run of refusals loses the
    input;
-4. commands (arm, disarm, mode), freshness of the four inputs (stale, lost), the nodes'
+4. commands (arm, disarm, mode), freshness of the inputs (stale, lost), the nodes'
    heartbeats, and the state machine (below);
 5. in TRACKING the control law on the reference; in DEGRADED the law holding depth and
    heading on the inputs still healthy; otherwise the failsafe outputs (ESCs neutral,
@@ -27,7 +27,8 @@ State machine (docs/firmware_app.md has every transition)::
       │                              │                       DEGRADED
       │                              ▼                          │
       └───────── disarm ──────── FAILSAFE ◀── reference lost, actuator node lost,
-                                              no depth source ──┘ (from any armed state)
+                                              no depth source, BSC without its
+                                              velocities ──┘ (from any armed state)
 
 FAILSAFE and DEGRADED are latched until a signed disarm; the watchdog resets to BOOT.
 Each detection is recorded once per onset (:attr:`FirmwareApp.detections`); other code
@@ -49,6 +50,7 @@ from firmware_py.stm32.health import (
     CHECKS,
     SENSOR_INPUTS,
     SUBJECTS,
+    VELOCITY,
     AgreeState,
     Detection,
     HealthParams,
@@ -107,8 +109,11 @@ from protocols.secoc import DEFAULT_PWM_KEY, PwmAuthenticator
 from protocols.signing_time import STORAGE_KEY, SigningClock, decode_stored, encode_stored
 
 PWM_CHANNELS = 18
-YAW_LSB_RAD = 1e-4  # [rad] IMU_YAW.Yaw raw unit (DBC)
-DEPTH_LSB_M = 1e-3  # [m] DEPTH.Depth raw unit (DBC)
+_DB = load_database()  # the raw units below are the DBC's scales (cantools' C header in C)
+YAW_LSB_RAD: float = _DB.message("IMU_YAW").signal("Yaw").scale  # [rad] 1e-4
+YAW_RATE_LSB_RAD_S: float = _DB.message("IMU_YAW").signal("YawRate").scale  # [rad/s] 1e-4
+DEPTH_LSB_M: float = _DB.message("DEPTH").signal("Depth").scale  # [m] 1e-4 (0.1 mm)
+VELOCITY_LSB_M_S: float = _DB.message("DVL_VEL").signal("Surge").scale  # [m/s] 1e-4, Heave too
 MM_PER_M = 1000  # [mm/m] positions are judged in mm
 TAU_FORCE_LSB_N = 2.0**-12  # [N] TAU_ACHIEVED.TauU raw unit (DBC)
 TAU_HEAVE_LSB_N = 2.0**-16  # [N] TAU_ACHIEVED.TauW raw unit (DBC)
@@ -119,7 +124,9 @@ FAULT_FLAG_STALE = 0x01  # STM32_HB.FaultFlags bit 0: an input stale
 FAULT_FLAG_SATURATED = 0x04  # bit 2: output saturated
 FAULT_FLAG_FAULT = 0x08  # bit 3: a sensor or actuator fault (an input or node lost)
 
-INPUTS = ("reference", "fix", "yaw", "depth")
+INPUTS = ("reference", "fix", "yaw", "depth")  # the ages a TickReport carries, in order
+# every input with an age: the DVL's velocity too (only the BSC baseline needs it)
+AGED_INPUTS = (*INPUTS, VELOCITY)
 # STM32_HB.State of the DBC: 0 boot, 1 operational, 2 safe (outputs neutral), 3 fault
 NODE_STATE = {
     State.BOOT: 0,
@@ -131,10 +138,19 @@ NODE_STATE = {
 ARMED_STATES = (State.ARMED, State.TRACKING, State.DEGRADED)
 CONTROL_STATES = (State.TRACKING, State.DEGRADED)
 # heartbeat messages of the CAN nodes → the node; the input a sensor node measures
-NODE_HEARTBEATS = {"ACT_HB": "act", "IMU_HB": "imu", "DEPTH_HB": "depth_node"}
-NODE_INPUT = {"imu": "yaw", "depth_node": "depth"}
-# the sensor frames and their value signal: a dropped frame is looked at for its marker
-SENSOR_FRAMES = {"IMU_YAW": ("yaw", "Yaw"), "DEPTH": ("depth", "Depth")}
+NODE_HEARTBEATS = {
+    "ACT_HB": "act",
+    "IMU_HB": "imu",
+    "DEPTH_HB": "depth_node",
+    "DVL_HB": "dvl_node",
+}
+NODE_INPUT = {"imu": "yaw", "depth_node": "depth", "dvl_node": VELOCITY}
+# the sensor frames, their input and value signals: a dropped frame is looked at for a marker
+SENSOR_FRAMES = {
+    "IMU_YAW": ("yaw", ("Yaw", "YawRate")),
+    "DEPTH": ("depth", ("Depth",)),
+    "DVL_VEL": (VELOCITY, ("Surge", "Heave")),
+}
 # MAVLink messages of the inputs (a drop for a bad value is a refused sample)
 UART_INPUTS = {"VISION_POSITION_ESTIMATE": "fix", "SET_POSITION_TARGET_LOCAL_NED": "reference"}
 UART_DROP_CHECK = {"non_finite": "nan", "out_of_range": "range"}
@@ -157,11 +173,13 @@ CAN_LINK_CHECK = {
 CAN_SUBJECT = {
     "IMU_YAW": "yaw",
     "DEPTH": "depth",
+    "DVL_VEL": VELOCITY,
     "ACT_HB": "act",
     "IMU_HB": "imu",
     "DEPTH_HB": "depth_node",
+    "DVL_HB": "dvl_node",
 }
-CAN_RX_MESSAGES = ("IMU_YAW", "DEPTH", "ACT_HB", "IMU_HB", "DEPTH_HB")  # the filter's ids
+CAN_RX_MESSAGES = tuple(CAN_SUBJECT)  # the filter's ids
 NV_WRITE_PERIOD_US = 10_000_000  # [µs] the signing time is stored this often (≤ 1 min)
 ACT_FLAG_AUTH_FAILED = 0x10  # ACT_HB FaultFlags bit 4: it refused unauthenticated commands
 # what each check does beyond recording it (docs/firmware_app.md, "Faults")
@@ -197,6 +215,13 @@ class AppConfig:
     # [µs] an input older than this is lost: the reference sends the firmware to FAILSAFE,
     # a sensor input to DEGRADED
     failsafe_us: tuple[int, int, int, int] = (200_000, 500_000, 200_000, 200_000)
+    # [µs] the DVL's stale and lost limits, as the other CAN inputs' (a lost DVL sends the
+    # BSC baseline to FAILSAFE; the LESO laws count and flag it only)
+    velocity_stale_us: int = 40_000
+    velocity_failsafe_us: int = 200_000
+    # the law has no observer and runs on the measured velocities (the BSC baseline): the
+    # DVL and the IMU are needed to arm and to stay armed
+    velocity_required: bool = False
     boot_grace_us: int = 500_000  # [µs] inputs missing at boot are not counted stale before
     telemetry_profile: str = budget.DEFAULT_PROFILE
     signing: SigningConfig | None = field(default_factory=SigningConfig)
@@ -212,7 +237,7 @@ class AppCounters:
     """Sticky counters reported in SYS_STATUS and recorded."""
 
     ticks: int = 0
-    stale: dict[str, int] = field(default_factory=lambda: dict.fromkeys(INPUTS, 0))
+    stale: dict[str, int] = field(default_factory=lambda: dict.fromkeys(AGED_INPUTS, 0))
     failsafe_entries: int = 0
     degraded_entries: int = 0
     arm_refused: int = 0
@@ -220,7 +245,7 @@ class AppCounters:
     saturated_ticks: int = 0
     uart_tx_dropped: int = 0
     can_tx_dropped: int = 0
-    refused: dict[str, int] = field(default_factory=lambda: dict.fromkeys(INPUTS, 0))
+    refused: dict[str, int] = field(default_factory=lambda: dict.fromkeys(AGED_INPUTS, 0))
     overruns: int = 0
     watchdog_resets: int = 0
     detections: int = 0
@@ -282,6 +307,11 @@ def _mm(value: float) -> int | None:
     return round(value * MM_PER_M) if math.isfinite(value) else None
 
 
+def _raw(value: float, lsb: float) -> int | None:
+    """A value in whole raw units of ``lsb`` at the HAL edge (C: ``isfinite``, ``lroundf``)."""
+    return round(value / lsb) if math.isfinite(value) else None
+
+
 def _wrap_pi(angle: float) -> float:
     w = math.remainder(angle, 2.0 * math.pi)
     return math.pi if w == -math.pi else w
@@ -296,6 +326,7 @@ class _Pending:
     value: tuple[int, ...] | None
     check: str = "nan"
     fix: tuple[float, float, float] | None = None  # the fix as it came [m]: x, y, z
+    rate: int = 0  # [1e-4 rad/s] the IMU sample's yaw rate (raw)
 
 
 class FirmwareApp:
@@ -335,15 +366,17 @@ class FirmwareApp:
         self.can_rx.add_drop_listener(self._on_can_refusal)
         self.can_tx = CanTransmitter()
         db = load_database()
-        # per sensor frame id: (message, input, its value signal's index, invalid markers)
-        self._sensor_frames: dict[int, tuple[str, str, int, tuple[int, int]]] = {}
-        for message, (name, signal) in SENSOR_FRAMES.items():
+        # per sensor frame id: (message, input, per value signal: (its index, invalid markers))
+        self._sensor_frames: dict[
+            int, tuple[str, str, tuple[tuple[int, tuple[int, int]], ...]]
+        ] = {}
+        for message, (name, signals) in SENSOR_FRAMES.items():
             layout = db.message(message)
-            sig = layout.signal(signal)
-            top = 1 << (sig.length - 1)  # the signal's raw type extremes mark "no reading"
-            self._sensor_frames[layout.frame_id] = (
-                message, name, layout.signal_names.index(signal), (top - 1, -top),
-            )  # fmt: skip
+            values = []
+            for signal in signals:
+                top = 1 << (layout.signal(signal).length - 1)  # its raw type's extremes mark
+                values.append((layout.signal_names.index(signal), (top - 1, -top)))  # no reading
+            self._sensor_frames[layout.frame_id] = (message, name, tuple(values))
         self._layouts = {fid: db.message(v[0]) for fid, v in self._sensor_frames.items()}
         self._range_drops = dict.fromkeys(SENSOR_FRAMES, 0)
         # the telemetry schedule, fixed at start-up (a const table in the C firmware)
@@ -356,6 +389,10 @@ class FirmwareApp:
         self._telemetry_table = tuple(
             (e.key, e.event, e.period_ticks, e.phase_tick) for e in self.schedule
         )
+        # the stale and lost limits per AGED_INPUTS [µs]
+        cfg = self.config
+        self._stale_us = (*cfg.stale_us, cfg.velocity_stale_us)
+        self._lost_us = (*cfg.failsafe_us, cfg.velocity_failsafe_us)
         self.counters = AppCounters()
         self.counters.telemetry_saturated = self.tx.saturated
         self.detections: list[Detection] = []
@@ -382,23 +419,26 @@ class FirmwareApp:
         self.fix_z: float | None = None  # [m] the fix's z (z up): the depth's cross-check
         self.fix_us: int | None = None
         self.yaw: float | None = None
+        self.yaw_rate = 0.0  # [rad/s] r of the last accepted IMU sample
         self.yaw_us: int | None = None
         self.z: float | None = None
         self.z_us: int | None = None
+        self.vel: tuple[float, float] | None = None  # [m/s] the DVL's u, w (w up)
+        self.vel_us: int | None = None
         self.jetson_hb_us: int | None = None
         # health of each input and node
-        self.samples: dict[str, SampleState] = {n: SampleState() for n in INPUTS}
+        self.samples: dict[str, SampleState] = {n: SampleState() for n in AGED_INPUTS}
         self.stuck = {"fix": StuckState(), "yaw": StuckState(), "depth": StuckState()}
         self.depth_fix = AgreeState()
-        self.lost: dict[str, bool] = dict.fromkeys(SENSOR_INPUTS, False)
+        self.lost: dict[str, bool] = dict.fromkeys((*SENSOR_INPUTS, VELOCITY), False)
         self.ref_lost = False
         self.heartbeats: dict[str, HeartbeatState] = {
             n: HeartbeatState() for n in (*NODE_HEARTBEATS.values(), "jetson")
         }
         self.node_bad: dict[str, bool] = dict.fromkeys(self.heartbeats, False)
         self.hold: tuple[float, float] | None = None  # DEGRADED: (z [m], θ [rad]) held
-        self._pending: dict[str, _Pending | None] = dict.fromkeys(INPUTS)
-        self._accepted: dict[str, bool] = dict.fromkeys(INPUTS, False)  # this tick
+        self._pending: dict[str, _Pending | None] = dict.fromkeys(AGED_INPUTS)
+        self._accepted: dict[str, bool] = dict.fromkeys(AGED_INPUTS, False)  # this tick
         self._meas_xy: tuple[float, float] | None = None  # the position the law used
 
     # --- detections ----------------------------------------------------------------------
@@ -549,10 +589,14 @@ class FirmwareApp:
             if d is None:
                 self._dropped_can(frame)
                 continue
-            if d.name == "IMU_YAW":
-                self._pending["yaw"] = _Pending(d.timestamp_us, (d.raw["Yaw"],))
+            if d.name == "IMU_YAW":  # the yaw rate is judged with the yaw, and kept with it
+                yaw = (d.raw["Yaw"],)
+                self._pending["yaw"] = _Pending(d.timestamp_us, yaw, rate=d.raw["YawRate"])
             elif d.name == "DEPTH":
                 self._pending["depth"] = _Pending(d.timestamp_us, (d.raw["Depth"],))
+            elif d.name == "DVL_VEL":
+                vel = (d.raw["Surge"], d.raw["Heave"])
+                self._pending[VELOCITY] = _Pending(d.timestamp_us, vel)
             else:
                 node = NODE_HEARTBEATS[d.name]
                 self.heartbeats[node] = heartbeat_received(
@@ -568,13 +612,13 @@ class FirmwareApp:
         entry = self._sensor_frames.get(frame.arbitration_id)
         if entry is None:
             return
-        message, name, index, markers = entry
+        message, name, values = entry
         out = self.can_rx.counters(message).out_of_range
         if out == self._range_drops[message]:
             return  # dropped for its DLC, CRC or counter: a link fault, not a reading
         self._range_drops[message] = out
-        raw = self._layouts[frame.arbitration_id].unpack(frame.data)[index]
-        check = "nan" if raw in markers else "range"
+        raw = self._layouts[frame.arbitration_id].unpack(frame.data)
+        check = "nan" if any(raw[i] in markers for i, markers in values) else "range"
         self._pending[name] = _Pending(frame.timestamp_us, None, check)
 
     def _ages(self, now: int) -> tuple[int | None, int | None, int | None, int | None]:
@@ -588,6 +632,11 @@ class FirmwareApp:
             None if self.yaw_us is None else now - self.yaw_us,
             None if self.z_us is None else now - self.z_us,
         )
+
+    def _input_ages(self, now: int) -> tuple[int | None, ...]:
+        """The ages of AGED_INPUTS: the four of a TickReport, then the DVL's (time since
+        its frame arrived)."""
+        return (*self._ages(now), None if self.vel_us is None else now - self.vel_us)
 
     def _current_reference(self, now: int) -> Reference | None:
         due = [r for r in self.refs if r.t_us <= now]
@@ -647,10 +696,11 @@ class FirmwareApp:
         if ok and yaw_pending is not None and yaw_pending.value is not None:
             raw = yaw_pending.value[0]
             self.yaw, self.yaw_us = raw * YAW_LSB_RAD, yaw_pending.t_us
+            self.yaw_rate = yaw_pending.rate * YAW_RATE_LSB_RAD_S
             expected = round(abs(ref.r) * CONTROL_PERIOD_US * 1e-6 / YAW_LSB_RAD) if ref else 0
             self._stuck("yaw", (raw,), expected if tracking else 0)
         self._accepted["yaw"] = ok
-        # the depth (mm, positive down) against the heave observer's ẑ, and the fix's z
+        # the depth (0.1 mm, positive down) against the heave observer's ẑ, and the fix's z
         depth_pending = self._pending["depth"]
         p_depth = None if pred is None else (round(-pred.z / DEPTH_LSB_M),)
         ok = self._judge("depth", now, p_depth)
@@ -659,7 +709,7 @@ class FirmwareApp:
             self.z, self.z_us = -raw * DEPTH_LSB_M, depth_pending.t_us
             expected = round(abs(ref.w) * CONTROL_PERIOD_US * 1e-6 / DEPTH_LSB_M) if ref else 0
             self._stuck("depth", (raw,), expected if tracking else 0)
-            fix_depth = None if self.fix_z is None else _mm(-self.fix_z)
+            fix_depth = None if self.fix_z is None else _raw(-self.fix_z, DEPTH_LSB_M)
             fix_fresh = self.fix_us is not None and now - self.fix_us <= self.config.stale_us[1]
             if fix_depth is not None and fix_fresh and not self.lost["fix"]:
                 self.depth_fix, disagree = agree_step(
@@ -668,6 +718,14 @@ class FirmwareApp:
                 if disagree and not self.lost["depth"]:
                     self.detect("cross_check", "depth")
         self._accepted["depth"] = ok
+        # the DVL's u, w (0.1 mm/s): plausibility only, no observer predicts them
+        vel_pending = self._pending[VELOCITY]
+        ok = self._judge(VELOCITY, now, None)
+        if ok and vel_pending is not None and vel_pending.value is not None:
+            u_raw, w_raw = vel_pending.value
+            self.vel = (u_raw * VELOCITY_LSB_M_S, w_raw * VELOCITY_LSB_M_S)
+            self.vel_us = vel_pending.t_us
+        self._accepted[VELOCITY] = ok
         return pred
 
     def _stuck(self, name: str, value: tuple[int, ...], expected: int) -> None:
@@ -679,14 +737,15 @@ class FirmwareApp:
             self.detect("stuck", name)
 
     def _clear_lost(self, ages: tuple[int | None, ...]) -> None:
-        """In BOOT, a lost input healthy again for a while is cleared (and reported)."""
-        for i, name in enumerate(SENSOR_INPUTS, 1):
+        """In BOOT, a lost input healthy again for a while is cleared (and reported);
+        ``ages`` per AGED_INPUTS."""
+        for i, name in enumerate((*SENSOR_INPUTS, VELOCITY), 1):
             age = ages[i]
             if (
                 self.lost[name]
                 and self.samples[name].accepted_run >= self.limits.accepted_run_cleared
                 and age is not None
-                and age <= self.config.stale_us[i]
+                and age <= self._stale_us[i]
             ):
                 self.lost[name] = False
                 self.detect("cleared", name)
@@ -694,12 +753,13 @@ class FirmwareApp:
     # --- freshness, nodes, state ---------------------------------------------------------
 
     def _watch_freshness(self, now: int, ages: tuple[int | None, ...]) -> None:
+        """Count and report the stale and the lost inputs; ``ages`` per AGED_INPUTS."""
         c = self.counters
         counting = self.state is not State.BOOT or now >= self._grace_end()
-        for i, (name, age) in enumerate(zip(INPUTS, ages, strict=True)):
+        for i, (name, age) in enumerate(zip(AGED_INPUTS, ages, strict=True)):
             if name == "reference" and self.state is State.BOOT:
                 continue  # the reference stream only matters once armed
-            if not counting or (age is not None and age <= self.config.stale_us[i]):
+            if not counting or (age is not None and age <= self._stale_us[i]):
                 if name == "reference":
                     self.ref_lost = False
                 continue
@@ -709,7 +769,7 @@ class FirmwareApp:
             if self.lost.get(name, False):
                 continue  # a lost input's age is counted, not reported again
             self.detect("stale", name)
-            if age is None or age > self.config.failsafe_us[i]:
+            if age is None or age > self._lost_us[i]:
                 if name == "reference":
                     if self.state in CONTROL_STATES:
                         self.detect("lost", "reference")
@@ -743,11 +803,15 @@ class FirmwareApp:
         if self.state not in ARMED_STATES:
             return
         depth_source = not self.lost["depth"] or not self.lost["fix"]
-        any_lost = any(self.lost.values())
+        any_lost = any(self.lost[n] for n in SENSOR_INPUTS)  # the DVL: counted and flagged
+        # the BSC baseline has no observer to stand in for the DVL's u, w or the IMU's r:
+        # without them its inner loop (Eq. 34) would run on frozen values
+        no_velocities = self.config.velocity_required and (self.lost[VELOCITY] or self.lost["yaw"])
         if (
             self.node_bad["act"]
             or (self.state in CONTROL_STATES and self.ref_lost)
             or not depth_source
+            or no_velocities
             or (self.state is State.ARMED and any_lost)
         ):
             self.state = State.FAILSAFE
@@ -765,11 +829,14 @@ class FirmwareApp:
     # --- commands ------------------------------------------------------------------------
 
     def _inputs_healthy(self, ages: tuple[int | None, ...]) -> bool:
-        # the reference stream may start after arming: fix, yaw and depth must be fresh,
-        # not lost and their last sample accepted; the actuator node heard and well
-        for i, name in enumerate(SENSOR_INPUTS, 1):
+        # the reference stream may start after arming: fix, yaw and depth (and the DVL for
+        # a law that needs it) must be fresh, not lost and their last sample accepted; the
+        # actuator node heard and well (``ages`` per AGED_INPUTS)
+        for i, name in enumerate((*SENSOR_INPUTS, VELOCITY), 1):
+            if name == VELOCITY and not self.config.velocity_required:
+                continue
             age = ages[i]
-            if age is None or age > self.config.stale_us[i] or self.lost[name]:
+            if age is None or age > self._stale_us[i] or self.lost[name]:
                 return False
             if self.samples[name].refused_run:
                 return False
@@ -782,7 +849,9 @@ class FirmwareApp:
         arm = cmd.arm_request
         mode = cmd.mode_request
         if arm is True:
-            if self.state is State.BOOT and self._inputs_healthy(self._ages(self.clock.micros())):
+            if self.state is State.BOOT and self._inputs_healthy(
+                self._input_ages(self.clock.micros())
+            ):
                 self.state = State.ARMED
                 result = mavlink2.MAV_RESULT_ACCEPTED
             elif self.state in ARMED_STATES:
@@ -821,11 +890,12 @@ class FirmwareApp:
             self._command(cmd, sysid, compid)
         self.pending_commands.clear()
         ages = self._ages(now)
+        aged = self._input_ages(now)
         self.counters.ticks += 1
-        self._watch_freshness(now, ages)
+        self._watch_freshness(now, aged)
         self._watch_nodes(now)
         if self.state is State.BOOT:
-            self._clear_lost(ages)
+            self._clear_lost(aged)
         self._update_state(now)
         ref = self._current_reference(now)
         if self.state is State.ARMED and ages[0] is not None and ages[0] <= self.config.stale_us[0]:
@@ -900,7 +970,11 @@ class FirmwareApp:
             z = pred.z
         else:
             z = self.z
-        return Measurement(now, x, y, z, yaw)
+        # the velocities (the BSC baseline's feedback; the LESO laws ignore them): the last
+        # accepted samples, held — no observer stands in, and the state machine fails safe
+        # when a law that needs them has lost them
+        u, w = self.vel if self.vel is not None else (0.0, 0.0)
+        return Measurement(now, x, y, z, yaw, u, self.yaw_rate, w)
 
     def _start_tick(self, now: int) -> None:
         if not self._booted:
@@ -967,8 +1041,8 @@ class FirmwareApp:
         return any(self.lost.values()) or self.node_bad["act"]
 
     def _fault_flags(self) -> int:
-        ages = self._ages(self.clock.micros())
-        stale = any(a is None or a > lim for a, lim in zip(ages, self.config.stale_us, strict=True))
+        ages = self._input_ages(self.clock.micros())
+        stale = any(a is None or a > lim for a, lim in zip(ages, self._stale_us, strict=True))
         return (
             (FAULT_FLAG_STALE if stale else 0)
             | (FAULT_FLAG_SATURATED if self.counters.saturated_ticks else 0)
@@ -1044,12 +1118,13 @@ class FirmwareApp:
         return []
 
     def input_ok(self, name: str) -> bool:
-        """``name`` (fix, yaw, depth) fresh, not lost and its last sample accepted."""
-        i = INPUTS.index(name)
-        age = self._ages(self.clock.micros())[i]
+        """``name`` (fix, yaw, depth, velocity) fresh, not lost and its last sample
+        accepted."""
+        i = AGED_INPUTS.index(name)
+        age = self._input_ages(self.clock.micros())[i]
         return (
             age is not None
-            and age <= self.config.stale_us[i]
+            and age <= self._stale_us[i]
             and not self.lost[name]
             and self.samples[name].refused_run == 0
         )

@@ -388,9 +388,9 @@ def measurement_q(m: Measurement, counters: list[int] | None = None) -> Measurem
         y=edge_q(m.y, POS_FRAC, counters),
         z=edge_q(m.z, POS_FRAC, counters),
         yaw=edge_q(m.yaw, ANGLE_FRAC, counters),
-        u=edge_q(m.u_true, VEL_FRAC, counters),
-        r=edge_q(m.r_true, VEL_FRAC, counters),
-        w=edge_q(m.w_true, VEL_FRAC, counters),
+        u=edge_q(m.u, VEL_FRAC, counters),
+        r=edge_q(m.r, VEL_FRAC, counters),
+        w=edge_q(m.w, VEL_FRAC, counters),
     )
 
 
@@ -860,7 +860,7 @@ class ErrorModel:
         else:
             u_d_dot = _exact(0.0) if first else self._diff(u_d, s.u_d_prev)
         w_d = self._lin("Eq. 24c w_d", _exact(ref.w), [z_e], _LSB_V)
-        w = m.w_true if kind is ControllerKind.BSC else (s.leso_w.z2 if s.started else 0.0)
+        w = m.w if kind is ControllerKind.BSC else (s.leso_w.z2 if s.started else 0.0)
         w_d_dot = self._lin("w_d_dot", _exact(ref.w_dot), [_exact(ref.w), _exact(w)], _LSB_D)
 
         if kind is ControllerKind.BSC:
@@ -868,7 +868,7 @@ class ErrorModel:
             def sq(v: float) -> Err:
                 return Err(v * abs(v), 0.5 * _LSB_D)
 
-            u, r, ww = m.u_true, m.r_true, m.w_true
+            u, r, ww = m.u, m.r, m.w
             xs_u = [x_bar, u_d_dot, u_d, _exact(u), sq(u)]
             xs_r = [s_h, r_d_dot, r_d, _exact(r), sq(r)]
             xs_w = [z_e, w_d_dot, w_d, _exact(ww), sq(ww)]

@@ -12,7 +12,8 @@ interface of the Python law:
   (``tasr_edge_q``: ``lroundf`` on the float32 bit pattern, so a tick's inputs cross ctypes
   as IEEE float32, as the decoders hand them over), the control step, the LESO update;
 * :class:`CControlChain` is a :class:`~firmware_py.stm32.chain.FixedControlChain` whose
-  law runs in C inside the chain's own allocation, PWM and telemetry;
+  whole tick runs in C (``tasr_chain_tick``: law, allocation with the reversal hold, PWM,
+  the LESO fed the achieved τ), the chain's telemetry computed from its results;
 * :func:`replay_vectors` feeds golden vectors through the C law, as
   :func:`firmware_py.stm32.vectors.replay` does through the Python core;
 * :func:`target_checksums` and :func:`c_initializer` serve the STM32 image's build and test.
@@ -40,7 +41,13 @@ from typing import Any
 from firmware_py.errors import FirmwareError, ParameterError
 from firmware_py.reference.params import ControllerKind, ControllerParams
 from firmware_py.signals import Measurement, Reference
-from firmware_py.stm32.allocation import AllocParams, AllocParamsQ, allocate_q, quantize_params
+from firmware_py.stm32.allocation import (
+    AllocParams,
+    AllocParamsQ,
+    BranchState,
+    allocate_q,
+    quantize_params,
+)
 from firmware_py.stm32.binding import (
     FixedControlLaw,
     TickTrace,
@@ -48,7 +55,7 @@ from firmware_py.stm32.binding import (
     unwrap_mod32,
     wrench_from_q,
 )
-from firmware_py.stm32.chain import FixedControlChain
+from firmware_py.stm32.chain import FixedControlChain, LesoInput
 from firmware_py.stm32.control_q import (
     ControlOutputQ,
     ControlStateQ,
@@ -144,6 +151,7 @@ _NATIVE_INPUTS = (
     REPO_ROOT / "protocols" / "tasr.dbc",
     REPO_ROOT / "protocols" / "mavlink_codec.py",
     REPO_ROOT / "protocols" / "mavlink_messages.py",
+    REPO_ROOT / "protocols" / "can_codec.py",
 )
 
 
@@ -288,14 +296,20 @@ class ControlOut(ctypes.Structure):
 
 _ALLOC_NAMES = (
     "force_frac_bits", "moment_frac_bits", "fm", "hc", "fm4_sq", "t_q30", "t_q31", "inv_2t",
-    "inv_l", "l_q31", "gamma_max", "heave_over_surge", "heave_slack",
+    "inv_l", "l_q31", "gamma_max", "heave_over_surge", "heave_slack", "reversal_hold_ticks",
 )  # fmt: skip
 
 
 class AllocParamsC(ctypes.Structure):
-    """tasr_alloc_params_t (the fields of AllocParamsQ that allocate_q reads)"""
+    """tasr_alloc_params_t (the fields of AllocParamsQ that allocate_step_q reads)"""
 
     _fields_ = [(n, i64 if n == "fm4_sq" else i32) for n in _ALLOC_NAMES]
+
+
+class BranchStateC(ctypes.Structure):
+    """tasr_branch_state_t (allocation.BranchState)"""
+
+    _fields_ = _i32_fields("upper", "held_ticks")
 
 
 class AllocationC(ctypes.Structure):
@@ -332,6 +346,7 @@ class ChainState(ctypes.Structure):
 
     _fields_ = [
         ("law", ControlState),
+        ("branch", BranchStateC),
         ("counters", u32 * N_CHAIN_COUNTERS),
         ("allocation_reduced_ticks", u32),
     ]
@@ -345,6 +360,7 @@ _SIZES = {
     "ref": RefQ,
     "alloc_params": AllocParamsC,
     "allocation": AllocationC,
+    "branch_state": BranchStateC,
     "pwm_params": PwmParamsC,
     "chain_params": ChainParams,
     "chain_state": ChainState,
@@ -360,6 +376,8 @@ _SIGNATURES: dict[str, tuple[Any, list[Any]]] = {
     "tasr_chain_tick": (None, [_P(ChainParams), _P(ChainState), _P(MeasQ), _P(RefQ),
                                _P(ControlOut), _P(AllocationC), _P(ctypes.c_uint16)]),
     "tasr_allocate": (None, [_P(AllocParamsC), i32, i32, i32, _P(u32), _P(AllocationC)]),
+    "tasr_allocate_step": (None, [_P(AllocParamsC), _P(BranchStateC), i32, i32, i32, _P(u32),
+                                  _P(AllocationC)]),
     "tasr_pwm_frame": (None, [_P(PwmParamsC), _P(i32), _P(i32), ctypes.c_int, _P(u32),
                               _P(ctypes.c_uint16)]),
     "tasr_edge_q": (i32, [ctypes.c_float, ctypes.c_int, _P(u32)]),
@@ -508,10 +526,10 @@ def _ref_from_c(r: RefQ) -> ReferenceQ:
 class _CCore:
     """The C structs of one law instance and the per-tick calls into the library."""
 
-    def __init__(self, pq: LawParamsQ) -> None:
+    def __init__(self, pq: LawParamsQ, state: ControlState | None = None) -> None:
         self.lib = load_library()
         self.law = law_params_c(pq)
-        self.state = ControlState()
+        self.state = ControlState() if state is None else state  # the chain's: shared
         self.meas = MeasQ()
         self.ref = RefQ()
         self.out = ControlOut()
@@ -522,7 +540,7 @@ class _CCore:
         """The tick's inputs as float32 through the C HAL edge (INPUT counted in C)."""
         fm, fr = self._fm, self._fr
         fm[0], fm[1], fm[2], fm[3] = meas.x, meas.y, meas.z, meas.yaw
-        fm[4], fm[5], fm[6] = meas.u_true, meas.r_true, meas.w_true
+        fm[4], fm[5], fm[6] = meas.u, meas.r, meas.w
         fr[0], fr[1], fr[2], fr[3], fr[4] = ref.x, ref.y, ref.z, ref.theta, ref.u
         fr[5], fr[6], fr[7], fr[8], fr[9] = ref.r, ref.w, ref.u_dot, ref.r_dot, ref.w_dot
         sat = self.state.sat
@@ -574,13 +592,14 @@ class CControlLaw(FixedControlLaw):
 
 
 class CControlChain(FixedControlChain):
-    """The C control law inside the Python chain's allocation and PWM (actuators = full).
+    """The C chain (actuators = full): law, allocation with its reversal hold, PWM, in C.
 
-    A :class:`~firmware_py.stm32.chain.FixedControlChain` whose control step and LESO
-    update run in C; the allocation with its reversal hold, the PWM frame and their
-    telemetry are the chain's own (:meth:`actuate`), so the LESO gets the same achieved τ.
-    The C allocation and PWM map (``tasr_allocate``, ``tasr_pwm_frame``, ``tasr_chain_tick``)
-    are the memoryless ``allocate_q``: the hold is not ported yet.
+    A :class:`~firmware_py.stm32.chain.FixedControlChain` whose tick is ``tasr_chain_tick``
+    after the C HAL edge: the control step, ``tasr_allocate_step`` (``allocate_step_q``,
+    with the branch state), the PWM frame and the LESO update with the achieved τ. The
+    chain's counters, branch state and telemetry of demand against capacity
+    (:meth:`allocation_report`) are read from the C state after each tick. The LESO gets
+    the achieved τ, as the firmware's does (``leso_input`` must be ACHIEVED).
     """
 
     def __init__(
@@ -591,18 +610,40 @@ class CControlChain(FixedControlChain):
         **options: Any,
     ) -> None:
         super().__init__(params, alloc, pwm, **options)
-        self.core = _CCore(self.params_q)
+        if self.leso_input is not LesoInput.ACHIEVED:
+            raise ParameterError(
+                "leso_input", self.leso_input.value, "achieved (the C chain's LESO gets B(γ)F)"
+            )
+        self.chain_params = ChainParams(
+            law_params_c(self.params_q),
+            alloc_params_c(self.alloc_q),
+            pwm_params_c(self.pwm_params),
+        )
+        self.chain_state = ChainState()
+        self.core = _CCore(self.params_q, self.chain_state.law)
+        self._alloc = AllocationC()
+        self._pulses = (ctypes.c_uint16 * N_PWM_CHANNELS)()
 
     def tick(self, meas: Measurement, ref: Reference) -> TickResult:
-        """One 20 ms tick: the law in C, allocation and PWM as the Python chain's."""
-        core = self.core
+        """One 20 ms tick of the C chain; telemetry and outputs converted at the edge."""
+        core, cs = self.core, self.chain_state
         core.edge(meas, ref)
         started = self.state.started
-        out = core.control_step()
-        applied, pulses = self.actuate(out)
-        core.observer_step(applied)
-        self.state = state_from_c(core.state)
-        return _result(self, out, started, applied, pulses)
+        prev = self.branch
+        core.lib.tasr_chain_tick(
+            ctypes.byref(self.chain_params), ctypes.byref(cs), ctypes.byref(core.meas),
+            ctypes.byref(core.ref), ctypes.byref(core.out), ctypes.byref(self._alloc),
+            self._pulses,
+        )  # fmt: skip
+        self.state = state_from_c(cs.law)
+        out = out_from_c(core.out, self.state.sat)
+        self.branch = BranchState(bool(cs.branch.upper), cs.branch.held_ticks)
+        self.counters = list(cs.counters)
+        self.allocation_saturated_ticks = cs.allocation_reduced_ticks
+        a = self._alloc
+        applied = (a.tau_u_q, a.tau_w_q, a.tau_r_q)
+        self._account(out, applied, prev)
+        return _result(self, out, started, applied, tuple(self._pulses))
 
 
 def _result(

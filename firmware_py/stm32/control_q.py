@@ -124,7 +124,7 @@ class MeasurementQ:
     y: int  # [m] Q8.23
     z: int  # [m] Q8.23 pressure-sensor z (z up)
     yaw: int  # [rad] Q9.22 IMU yaw in (−π, π]
-    u: int = 0  # [m/s] Q5.26 true velocities: BSC baseline only
+    u: int = 0  # [m/s] Q5.26 measured velocities (DVL u, w; IMU r): BSC baseline only
     r: int = 0  # [rad/s] Q5.26
     w: int = 0  # [m/s] Q5.26
 

@@ -6,15 +6,15 @@ from the observer's prediction is refused and counted (the law gets the predicti
 instead); a run of refusals, a value that stays frozen while the plan says it must move,
 two sources that disagree, a node that falls silent or a late tick is a fault. Each check
 is one function ``state', verdict = step(params, state, sample)`` on integers in the
-sensors' raw units — the DBC's LSBs (yaw 1e-4 rad, depth 1 mm) and positions in mm — so it
-compiles to C as written. The app (:mod:`firmware_py.stm32.app`) converts at its edge,
-records one :class:`Detection` per onset and applies the reaction (docs/firmware_app.md,
-"Faults: detection and reaction").
+sensors' raw units — the DBC's LSBs (yaw 1e-4 rad, depth 0.1 mm, DVL velocity 0.1 mm/s)
+and positions in mm — so it compiles to C as written. The app
+(:mod:`firmware_py.stm32.app`) converts at its edge, records one :class:`Detection` per
+onset and applies the reaction (docs/firmware_app.md, "Faults: detection and reaction").
 
 Every threshold is a named constant of :class:`HealthParams` with its unit and the reason
 for its value. The noise allowances and gates are sized for the sensors the firmware is
-specified for (fix σ ≤ 25 mm, IMU yaw σ ≤ 0.01 rad, depth σ ≤ 10 mm): a noisier sensor is
-refused, which is the point.
+specified for (fix σ ≤ 25 mm, IMU yaw σ ≤ 0.01 rad, depth σ ≤ 10 mm, DVL σ ≤ 5 mm/s): a
+noisier sensor is refused, which is the point.
 """
 
 from __future__ import annotations
@@ -67,8 +67,11 @@ SUBJECTS: tuple[str, ...] = (
     "depth_node",
     "jetson",
     "stm32",
+    "velocity",  # the DVL's surge and heave velocity
+    "dvl_node",
 )
-SENSOR_INPUTS: tuple[str, ...] = ("fix", "yaw", "depth")
+SENSOR_INPUTS: tuple[str, ...] = ("fix", "yaw", "depth")  # what the LESO laws need
+VELOCITY = "velocity"  # the DVL input: the BSC baseline's velocity feedback only
 
 
 @dataclass(frozen=True, slots=True)
@@ -363,11 +366,24 @@ def _yaw_limits() -> SampleLimits:
 
 def _depth_limits() -> SampleLimits:
     return SampleLimits(
-        raw_min=-9_999,  # [mm] DEPTH.Depth range [−10, 300] m: the node saturates at its ends
-        raw_max=299_999,
-        rate_per_s=2_000,  # [mm/s] top heave speed 1.0 m/s (τw = 4 N, c1, c2), ×2 margin
-        noise=114,  # [mm] 8·√2·σ for the pressure sensor's σ = 10 mm
-        gate=180,  # [mm] 8 × the heave observer's innovation, 2.2σ at σ = 10 mm
+        raw_min=-99_999,  # [0.1 mm] DEPTH.Depth range [−10, 300] m: the node saturates at its
+        raw_max=2_999_999,  # ends, so a value at an end is out of range
+        rate_per_s=20_000,  # [0.1 mm/s] top heave speed 1.0 m/s (τw = 4 N, c1, c2), ×2 margin
+        noise=1_140,  # [0.1 mm] 8·√2·σ for the pressure sensor's σ = 10 mm
+        gate=1_800,  # [0.1 mm] 8 × the heave observer's innovation, 2.2σ at σ = 10 mm
+        future_us=CAN_STAMP_AHEAD_US,
+    )
+
+
+def _velocity_limits() -> SampleLimits:
+    return SampleLimits(
+        raw_min=-32_765,  # [0.1 mm/s] DVL_VEL.Surge, Heave ±3.2766 m/s: the node saturates at
+        raw_max=32_765,  # ±32766, so a value at an end is out of range
+        # [0.1 mm/s per s] top acceleration (u, w): a3·4 N = 9.6 m/s², c3·4 N = 11.2 m/s²,
+        # 14.8 m/s² together, ×2 for the disturbance and the currents
+        rate_per_s=300_000,
+        noise=566,  # [0.1 mm/s] 8·√2·σ for the DVL's σ = 5 mm/s
+        gate=0,  # no observer predicts it (the BSC baseline has none; the LESO laws ignore it)
         future_us=CAN_STAMP_AHEAD_US,
     )
 
@@ -390,16 +406,18 @@ class HealthParams:
     fix: SampleLimits = field(default_factory=_fix_limits)
     yaw: SampleLimits = field(default_factory=_yaw_limits)
     depth: SampleLimits = field(default_factory=_depth_limits)
+    velocity: SampleLimits = field(default_factory=_velocity_limits)
     reference: SampleLimits = field(default_factory=_reference_limits)
     # stuck: 10 repeats (0.2 s) while the reference turned 0.01 rad / moved 20 mm — 100
-    # and 20 LSB, so a healthy sensor at rest between two LSB steps is not taken for stuck
+    # and 200 LSB, so a healthy sensor at rest between two LSB steps is not taken for stuck
+    # (no stuck check on the DVL: a constant velocity is what cruising reads)
     yaw_stuck: StuckLimits = field(default_factory=lambda: StuckLimits(10, 100))
-    depth_stuck: StuckLimits = field(default_factory=lambda: StuckLimits(10, 20))
+    depth_stuck: StuckLimits = field(default_factory=lambda: StuckLimits(10, 200))  # [0.1 mm]
     fix_stuck: StuckLimits = field(default_factory=lambda: StuckLimits(10, 20))  # [mm] |u_ref|·T
-    # depth against the fix's z [mm]: the fix is one tick older (≤ 20 mm at 1 m/s), the
+    # depth against the fix's z [0.1 mm]: the fix is one tick older (≤ 20 mm at 1 m/s), the
     # sensors' noise (8·√2·10 mm) and the locating system's z error (≤ 150 mm): 300 mm,
     # for 5 samples in a row (one tick of disagreement is a glitch the gates handle)
-    depth_fix: AgreeLimits = field(default_factory=lambda: AgreeLimits(300, 5))
+    depth_fix: AgreeLimits = field(default_factory=lambda: AgreeLimits(3_000, 5))
     refused_run_lost: int = 5  # refused samples in a row that make an input lost (0.1 s)
     accepted_run_cleared: int = 10  # accepted samples in a row that clear it in BOOT (0.2 s)
     node_heartbeat_timeout_us: int = 300_000  # [µs] 3 periods of 100 ms: two lost tolerated
@@ -422,6 +440,7 @@ __all__ = [
     "NODE_SAFE",
     "SENSOR_INPUTS",
     "SUBJECTS",
+    "VELOCITY",
     "AgreeLimits",
     "AgreeState",
     "Detection",

@@ -36,7 +36,7 @@ from firmware_py.stm32.qmath import ANGLE_FRAC_BITS
 
 POS_FRAC = 23  # Q8.23 [m]: positions, body errors x_e y_e z_e, x̄, arc length s, z1u, z1w
 ANGLE_FRAC = ANGLE_FRAC_BITS  # Q9.22 [rad]: yaw (IMU and continuous), θ_ref, θ_e, z1r
-VEL_FRAC = 26  # Q5.26 [m/s | rad/s]: u_ref r_ref w_ref, u_d r_d w_d, z2, TD v1, true u r w
+VEL_FRAC = 26  # Q5.26 [m/s | rad/s]: u_ref r_ref w_ref, u_d r_d w_d, z2, TD v1, measured u r w
 DOT_FRAC = 21  # Q10.21 [m/s² | rad/s²]: derivatives, z3, TD v2 and fhan
 INNOV_FRAC = 28  # Q3.28 [m | rad]: LESO innovation e = z1 − y
 FORCE_FRAC = 23  # Q8.23 [N]: τu, τw (commanded and saturated)

@@ -1,7 +1,8 @@
 """``tasr-fil replay FILE.mcap [--set key=value ...]``: the firmware fed its recorded inputs.
 
 The scenario is rebuilt from the recording's ``scenario`` metadata (``--set`` changes it:
-``--set controller=bsc`` replays a changed firmware). A fresh firmware app
+``--set controller=bsc`` replays a changed firmware, ``--set firmware=c`` the whole STM32
+app in C: a recording made with ``fixed`` checks the C firmware). A fresh firmware app
 (:func:`hil_bridge.assembly.build_firmware`) runs on a :class:`~hil_bridge.ports.taps.
 ReplayHal`; for every recorded
 ``/stm32/io`` tick, in order, the HAL hands the firmware that tick's time, UART bytes and

@@ -448,7 +448,9 @@ def run(args: argparse.Namespace) -> int:
             from hil_bridge import figures  # noqa: PLC0415  # matplotlib only when drawing
 
             figures.demand_capacity(
-                demand, out / "fig_full_chain_demand.png", "spiral β = 5, TDs-LESO-BSC"
+                demand,
+                out / "fig_full_chain_demand.png",
+                "spiral: tds-leso-bsc, fixed firmware, full actuators, inprocess, β = 5",
             )
     print(f"wrote {out}/report.md, {out}/tables.json")
     return 0
@@ -525,13 +527,16 @@ def _comparison_figures(rows: list[Row], out: Path) -> None:
     for table, fig_no, what in (("table3", 15, "spiral"), ("table4", 17, "raster")):
         chosen = [r for r in rows if r.table == table]
         runs = {r.label: series(r) for r in chosen}
+        how = "float golden model, ideal actuators, inprocess, β = 5"
         figures.trajectory_3d(
-            runs, out / f"fig{fig_no}_{what}_trajectories.png", f"Fig. {fig_no}: {what}, β = 5"
+            runs, out / f"fig{fig_no}_{what}_trajectories.png", f"Fig. {fig_no}: {what}, {how}"
         )
         figures.errors(
             runs,
             out / f"fig{fig_no + 1}_{what}_errors.png",
-            f"Fig. {fig_no + 1}: {what} errors, β = 5",
+            f"Fig. {fig_no + 1}: {what} errors, {how}",
+            settle_s=SETTLE_S,
         )
     spiral = next(r for r in rows if r.paper_key == "table2_beta1")
-    figures.run_figures(series(spiral), out, "spiral β = 1, TDs-LESO-BSC", CONTROL_PERIOD_S)
+    title = "spiral: tds-leso-bsc, float golden model, ideal actuators, inprocess, β = 1"
+    figures.run_figures(series(spiral), out, title, CONTROL_PERIOD_S, settle_s=SETTLE_S)

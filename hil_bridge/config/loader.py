@@ -28,6 +28,14 @@ TICK_US = 20_000  # [µs] the control period the plant substep must divide
 MAX_DEPTH = 8  # deepest table nesting a scenario may use (link.can.x is 3)
 DEFAULT_SETTLE_S = 20.0  # [s] the paper's settled window start
 NAME_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}")
+WIRE_MODES = ("lockstep", "realtime")  # the modes whose sensor readings cross the CAN bus
+# the resolution keys of the sensors whose readings a CAN frame carries: (message, signals)
+WIRE_RESOLUTION = {
+    "sensors.yaw_quantization_rad": ("IMU_YAW", ("Yaw",)),
+    "sensors.yaw_rate_quantization_rad_s": ("IMU_YAW", ("YawRate",)),
+    "sensors.depth_quantization_m": ("DEPTH", ("Depth",)),
+    "sensors.dvl_quantization_m_s": ("DVL_VEL", ("Surge", "Heave")),
+}
 
 
 def builtin_names() -> list[str]:
@@ -244,6 +252,8 @@ def check_rules(cfg: Config, where: str = "") -> None:
     key = cfg.link.signing_key
     if key and not re.fullmatch(r"[0-9A-Fa-f]{64}", key):
         raise ScenarioError("link.signing_key", key, "64 hex digits (a 32-byte key) or ''", where)
+    if cfg.mode in WIRE_MODES:
+        _check_wire_resolution(cfg, where)
     if cfg.firmware == "float" and cfg.actuators != "ideal":
         raise ScenarioError(
             "actuators",
@@ -292,6 +302,31 @@ def check_rules(cfg: Config, where: str = "") -> None:
                 f"{' and '.join(p.modes)} mode only: use mode = {p.modes[0]!r})",
                 where,
             )
+
+
+def _check_wire_resolution(cfg: Config, where: str) -> None:
+    """A sensor resolution the CAN frame cannot carry is refused: 0 (an ideal sensor, the
+    frame rounds it to its LSB) or a whole multiple of the LSB, so that the reading is
+    quantized alike with links and without (docs/icd.md, §2)."""
+    from protocols.can_codec import load_database  # noqa: PLC0415  # run machinery: lazily
+
+    db = load_database()
+    for key, (message, signals) in WIRE_RESOLUTION.items():
+        step: float = getattr(cfg.sensors, key.removeprefix("sensors."))
+        if step == 0.0:
+            continue
+        for name in signals:
+            sig = db.message(message).signal(name)
+            n = step / sig.scale
+            if round(n) < 1 or abs(n - round(n)) > 1e-6 * n:
+                raise ScenarioError(
+                    key,
+                    step,
+                    f"0 (an ideal sensor) or a whole multiple of the {message}.{name} LSB "
+                    f"{sig.scale:g} {sig.unit}, the frame that carries it with mode = "
+                    f"{cfg.mode!r} (e.g. {sig.scale:g}, {2 * sig.scale:g})",
+                    where,
+                )
 
 
 def replace_values(cfg: Config, **changes: Any) -> Config:

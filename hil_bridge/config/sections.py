@@ -153,7 +153,15 @@ class DisturbanceConfig:
 
 @dataclass(frozen=True, slots=True)
 class SensorsConfig:
-    """Periods, noise and resolution of the position fix, IMU yaw and depth."""
+    """Periods, noise and resolution of the position fix, IMU yaw and yaw rate, depth and
+    DVL.
+
+    A resolution of 0 is an ideal (continuous) sensor. Where a CAN frame carries the reading
+    (yaw, yaw rate, depth, DVL), the frame rounds it to its LSB in the modes with links, and
+    a non-zero resolution must be a whole multiple of that LSB there (the config refuses
+    others, naming the LSB): it then quantizes the reading alike in every mode. The position
+    fix travels as float32 (no fixed LSB): any resolution is honoured, float32 rounds it.
+    """
 
     position_period_us: int = param(
         int,
@@ -175,15 +183,15 @@ class SensorsConfig:
     yaw_quantization_rad: float = param(
         float,
         1e-4,
-        "IMU yaw resolution (the CAN frame's 1e-4 rad LSB; 0 = continuous)",
+        "IMU yaw resolution (IMU_YAW.Yaw LSB 1e-4 rad; 0 = continuous)",
         unit="rad",
         minimum=0.0,
         maximum=0.1,
     )
     depth_quantization_m: float = param(
         float,
-        1e-3,
-        "depth resolution (the CAN frame's 1 mm LSB; 0 = continuous)",
+        1e-4,
+        "depth resolution (DEPTH.Depth LSB 1e-4 m; 0 = continuous)",
         unit="m",
         minimum=0.0,
         maximum=1.0,
@@ -195,6 +203,36 @@ class SensorsConfig:
         unit="m",
         minimum=0.0,
         maximum=1.0,
+    )
+    yaw_rate_noise_rad_s: float = param(
+        float, 0.0, "IMU yaw-rate noise std", unit="rad/s", minimum=0.0, maximum=1.0
+    )
+    yaw_rate_quantization_rad_s: float = param(
+        float,
+        1e-4,
+        "IMU yaw-rate resolution (IMU_YAW.YawRate LSB 1e-4 rad/s; 0 = continuous)",
+        unit="rad/s",
+        minimum=0.0,
+        maximum=0.1,
+    )
+    dvl_period_us: int = param(
+        int,
+        20000,
+        "DVL (surge and heave velocity) sample period",
+        unit="µs",
+        minimum=1000,
+        maximum=1_000_000,
+    )
+    dvl_noise_m_s: float = param(
+        float, 0.0, "DVL velocity noise std (each axis)", unit="m/s", minimum=0.0, maximum=1.0
+    )
+    dvl_quantization_m_s: float = param(
+        float,
+        1e-4,
+        "DVL velocity resolution (DVL_VEL LSB 1e-4 m/s; 0 = continuous)",
+        unit="m/s",
+        minimum=0.0,
+        maximum=0.1,
     )
 
 

@@ -36,7 +36,8 @@ LOCKSTEP = ("lockstep",)
 FULL = (("actuators", "full"),)  # jets and servos exist in the full actuator chain only
 
 SENSOR_IDS = (0x110, 0x120)  # IMU_YAW, DEPTH
-FAULTED_IDS = (0x110, 0x120, 0x200, 0x201, 0x202, 0x203, 0x204, 0x205)  # sensors + PWM + τ
+# sensors (IMU, depth, DVL) + PWM + τ
+FAULTED_IDS = (0x110, 0x120, 0x130, 0x200, 0x201, 0x202, 0x203, 0x204, 0x205)
 
 # Detection latency bound of a fault that compromises tracking [s] (the issue's 0.5 s)
 TRACKING_LATENCY_S = 0.5
@@ -78,7 +79,7 @@ def _undetected(effect: str, *subjects: str, state: str = "TRACKING") -> Reactio
     return Reaction(state, (), subjects, None, effect)
 
 
-# --- sensors: the position fix, the IMU yaw and the depth --------------------------------------
+# --- sensors: the position fix, the IMU yaw, the depth and the DVL -----------------------------
 
 
 @dataclass(frozen=True, slots=True)
@@ -88,7 +89,7 @@ class _Sensor:
     target: str
     subject: str  # what a detection of it names
     unit: str
-    mav_unit: int  # its FAILURE_UNIT
+    mav_unit: int | None  # its FAILURE_UNIT (None: MAVLink has none for it)
     what: str
     reactions: dict[str, Reaction]  # by kind (an undetectable one is attributed by subject)
     noise_std: float
@@ -107,15 +108,19 @@ class _Sensor:
 def _sensor_entries(s: _Sensor) -> list[Entry]:
     """The ten kinds every sensor has: off, stuck, noise, bias, drift, jump, slow, delayed,
     intermittent, NaN/Inf."""
-    u, lim, t, m = s.unit, s.limit, s.target, s.mav_unit
-    vec = {"length": 2} if isinstance(s.bias, tuple) else {}  # the fix: [x, y]
+    u, lim, t, unit = s.unit, s.limit, s.target, s.mav_unit
+    vec = {"length": 2} if isinstance(s.bias, tuple) else {}  # the fix [x, y], the DVL [u, w]
     kind_of: type = tuple if vec else float
     inj = "injectors.SensorFault"
+
+    def m(failure_type: int) -> tuple[int, int] | None:
+        return None if unit is None else (unit, failure_type)
+
     return [
         Entry(t, "off", f"{s.what} stops: no readings", s.reaction("off"), inj, (), BOTH,
-              mavlink=(m, TYPE_OFF), px4="off"),
+              mavlink=m(TYPE_OFF), px4="off"),
         Entry(t, "stuck", f"{s.what} frozen at its value at start_s (fresh timestamps)",
-              s.reaction("stuck"), inj, (), BOTH, mavlink=(m, TYPE_STUCK), px4="stuck"),
+              s.reaction("stuck"), inj, (), BOTH, mavlink=m(TYPE_STUCK), px4="stuck"),
         Entry(t, "noise", f"{s.what} with added white Gaussian noise (seeded)",
               s.reaction("noise"), inj,
               (_p("std", float, s.noise_std, "noise standard deviation", unit=u, minimum=0.0,
@@ -129,23 +134,23 @@ def _sensor_entries(s: _Sensor) -> list[Entry]:
                   maximum=lim, **vec),), BOTH),
         Entry(t, "jump", f"{s.what} steps by a large offset at start_s", s.reaction("jump"),
               inj, (_p("offset", kind_of, s.jump, "step", unit=u, minimum=-lim, maximum=lim,
-                       **vec),), BOTH, mavlink=(m, TYPE_WRONG), px4="wrong"),
+                       **vec),), BOTH, mavlink=m(TYPE_WRONG), px4="wrong"),
         Entry(t, "slow", f"{s.what} updates at a fraction of its rate", s.reaction("slow"),
               inj, (_p("factor", int, s.slow_factor, "only every factor-th reading is sent",
-                       minimum=2, maximum=1000),), BOTH, mavlink=(m, TYPE_SLOW), px4="slow"),
+                       minimum=2, maximum=1000),), BOTH, mavlink=m(TYPE_SLOW), px4="slow"),
         Entry(t, "delayed", f"{s.what} delivered late (the reading keeps its sample time)",
               s.reaction("delayed"), inj,
               (_p("delay_s", float, 0.1, "extra delivery delay", unit="s", minimum=0.0,
-                  maximum=10.0),), BOTH, mavlink=(m, TYPE_DELAYED), px4="delayed"),
+                  maximum=10.0),), BOTH, mavlink=m(TYPE_DELAYED), px4="delayed"),
         Entry(t, "intermittent", f"{s.what} readings lost at random (seeded)",
               s.reaction("intermittent"), inj,
               (_p("probability", float, 0.5, "each reading lost with this probability",
-                  minimum=0.0, maximum=1.0),), BOTH, mavlink=(m, TYPE_INTERMITTENT),
+                  minimum=0.0, maximum=1.0),), BOTH, mavlink=m(TYPE_INTERMITTENT),
               px4="intermittent"),
         Entry(t, "nan", f"{s.what} reads NaN or ±Inf ({s.nan_how})", s.reaction("nan"),
-              "injectors.FixGarbage" if vec else inj,
+              "injectors.FixGarbage" if t == "fix" else inj,
               (_p("value", str, "nan", "what the reading becomes",
-                  choices=("nan", "inf", "-inf")),), BOTH, mavlink=(m, TYPE_GARBAGE),
+                  choices=("nan", "inf", "-inf")),), BOTH, mavlink=m(TYPE_GARBAGE),
               px4="garbage"),
     ]  # fmt: skip
 
@@ -203,6 +208,31 @@ _DEPTH = _Sensor(
     nan_how="the depth node sends its invalid marker and flags a sensor fault",
     slow_factor=12,  # 0.24 s > its 0.2 s lost limit
 )  # fmt: skip
+# The DVL feeds the BSC baseline only: with the LESO laws (the catalogue's spiral) every DVL
+# fault is counted and flagged while tracking goes on; BSC fails safe once it is lost.
+_UNUSED = "the LESO laws do not read the DVL (the BSC baseline fails safe once it is lost)"
+_DVL = _Sensor(
+    "dvl", "velocity", "m/s", None, "the DVL velocity",
+    {
+        "off": _detected("TRACKING", "stale", "velocity"),
+        "stuck": Reaction(
+            "TRACKING", ("rate",), ("velocity",), None,
+            "a constant velocity is what cruising reads: seen only when the frozen value "
+            f"jumps back by more than the rate check allows; {_UNUSED}", optional=True,
+        ),
+        "noise": _undetected(f"0.05 m/s of noise passes the rate check; {_UNUSED}"),
+        "bias": _undetected(f"a constant 0.05 m/s surge error; {_UNUSED}"),
+        "drift": _undetected(f"a surge error growing at 0.05 m/s²; {_UNUSED}"),
+        "jump": Reaction("TRACKING", ("rate",), ("velocity",), None, _UNUSED),
+        "slow": Reaction("TRACKING", ("stale",), ("velocity",), None, _UNUSED),
+        "delayed": _detected("TRACKING", "stale", "velocity"),
+        "intermittent": _detected("TRACKING", "stale", "velocity"),
+        "nan": Reaction("TRACKING", ("nan",), ("velocity",), None, _UNUSED),
+    },
+    noise_std=0.05, bias=(0.05, 0.0), drift=(0.05, 0.0), jump=(1.0, 0.0), limit=3.0,
+    nan_how="the DVL node sends its invalid marker and flags a sensor fault",
+    slow_factor=12,  # 0.24 s > its 0.2 s lost limit
+)  # fmt: skip
 
 # --- actuators ---------------------------------------------------------------------------------
 
@@ -238,7 +268,7 @@ _ACTUATORS = [
 # --- links: the UART and the CAN bus -----------------------------------------------------------
 
 _UART_SUBJECTS = ("reference", "fix", "jetson")
-_CAN_SUBJECTS = ("yaw", "depth", "act", "imu", "depth_node")
+_CAN_SUBJECTS = ("yaw", "depth", "act", "imu", "depth_node", "velocity", "dvl_node")
 
 _PROBABILITY = _p("probability", float, 0.01, "each frame hit with this probability",
                   minimum=0.0, maximum=1.0)  # fmt: skip
@@ -458,6 +488,7 @@ CATALOGUE: tuple[Entry, ...] = tuple(
         *_sensor_entries(_FIX),
         *_sensor_entries(_YAW),
         *_sensor_entries(_DEPTH),
+        *_sensor_entries(_DVL),
         *_ACTUATORS,
         *_LINKS,
         *_NODES,

@@ -33,7 +33,8 @@ from sim_plant.actuators import ActuatorParams, esc_thrust_command
 from sim_plant.sensors import depth_to_pressure_pa, wrap_angle
 
 US_PER_S = 1_000_000  # [µs/s]
-SENSOR_OF = {"fix": "fix", "imu.yaw": "yaw", "depth": "depth"}
+SENSOR_OF = {"fix": "fix", "imu.yaw": "yaw", "depth": "depth", "dvl": "velocity"}
+VECTOR_SENSORS = ("fix", "velocity")  # two components: the fix's x, y; the DVL's u, w
 SPOOF_PERIOD_US = 20_000  # [µs] a spoofer sends at the genuine message's 50 Hz
 YAW_SPOOF_PHASE_US = 500  # [µs] after the sensor instant: after the IMU's frame, before the tick
 PWM_SPOOF_PHASE_US = 1_500  # [µs] after the STM32's PWM frames of the tick
@@ -59,9 +60,9 @@ def _us(seconds: float) -> int:
 
 
 class SensorFault(Injector):
-    """The position fix, the IMU yaw or the depth: off, stuck, noise, bias, drift, jump,
-    slow, delayed, intermittent, and NaN/Inf readings of the yaw and the depth (the sensor
-    node sends its invalid marker; the fix's NaN is :class:`FixGarbage`)."""
+    """The position fix, the IMU yaw, the depth or the DVL: off, stuck, noise, bias, drift,
+    jump, slow, delayed, intermittent, and NaN/Inf readings of the yaw, the depth and the DVL
+    (the sensor node sends its invalid marker; the fix's NaN is :class:`FixGarbage`)."""
 
     def install(self, rt: FaultRuntime) -> None:
         self.sensor = SENSOR_OF[self.spec.target]
@@ -100,12 +101,14 @@ class SensorFault(Injector):
             bad = {"nan": math.nan, "inf": math.inf, "-inf": -math.inf}[self.spec.value("value")]
             if self.sensor == "yaw":
                 return dataclasses.replace(reading, yaw=bad)
+            if self.sensor == "velocity":
+                return dataclasses.replace(reading, u=bad, w=bad)
             return dataclasses.replace(reading, depth=bad, z=-bad, pressure_pa=bad)
         return self._offset(reading, self._delta(t_us))
 
     def _delta(self, t_us: int) -> tuple[float, ...]:
         kind, spec = self.spec.kind, self.spec
-        n = 2 if self.sensor == "fix" else 1
+        n = 2 if self.sensor in VECTOR_SENSORS else 1
         if kind == "noise":
             return tuple(float(v) for v in self.fault.rng.normal(0.0, spec.value("std"), n))
         value = spec.value("rate" if kind == "drift" else "offset")
@@ -120,6 +123,8 @@ class SensorFault(Injector):
             return dataclasses.replace(r, x=r.x + d[0], y=r.y + d[1])
         if self.sensor == "yaw":
             return dataclasses.replace(r, yaw=wrap_angle(r.yaw + d[0]))
+        if self.sensor == "velocity":
+            return dataclasses.replace(r, u=r.u + d[0], w=r.w + d[1])
         depth = r.depth + d[0]
         return dataclasses.replace(
             r, depth=depth, z=-depth if depth else 0.0, pressure_pa=depth_to_pressure_pa(depth)

@@ -114,9 +114,10 @@ class FaultRuntime:
     specs: tuple[FaultSpec, ...]
     live: bool  # a ground station may inject faults during the run
     applied: list[ActiveFault] = field(default_factory=list)
-    sensors: dict[str, FaultySensor[Any]] = field(default_factory=dict)  # fix, yaw, depth
+    # fix, yaw, depth, velocity
+    sensors: dict[str, FaultySensor[Any]] = field(default_factory=dict)
     uart: FaultyUart | None = None
-    can_ports: dict[str, FaultyCanPort] = field(default_factory=dict)  # imu, depth, act
+    can_ports: dict[str, FaultyCanPort] = field(default_factory=dict)  # act, imu, depth, dvl
     jetson_clock: FaultyClock | None = None
     plant_hook: PlantHook | None = None
     disturbance: FaultDisturbance | None = None
@@ -161,7 +162,7 @@ class FaultRuntime:
         plant nodes' CAN ports)."""
         self.uart = FaultyUart(ports.jetson_uart, ports.clock)
         self.jetson_clock = FaultyClock(ports.clock)
-        for name in ("act", "imu", "depth"):
+        for name in ("act", "imu", "depth", "dvl"):
             self.can_ports[name] = FaultyCanPort(getattr(ports, f"{name}_can"), ports.clock)
         wrapped = replace(
             ports,
@@ -170,19 +171,21 @@ class FaultRuntime:
             act_can=self.can_ports["act"],
             imu_can=self.can_ports["imu"],
             depth_can=self.can_ports["depth"],
+            dvl_can=self.can_ports["dvl"],
         )
         self.ports = wrapped
         return wrapped
 
     def wrap_sensors(self, sensors: Sensors) -> Sensors:
         """The sensors behind fault wrappers."""
-        fix, depth, imu = (
+        fix, depth, imu, dvl = (
             FaultySensor(sensors.position),
             FaultySensor(sensors.depth),
             FaultySensor(sensors.imu),
+            FaultySensor(sensors.dvl),
         )
-        self.sensors = {"fix": fix, "depth": depth, "yaw": imu}
-        return replace(sensors, position=fix, depth=depth, imu=imu)
+        self.sensors = {"fix": fix, "depth": depth, "yaw": imu, "velocity": dvl}
+        return replace(sensors, position=fix, depth=depth, imu=imu, dvl=dvl)
 
     def attach(self, world: World) -> None:
         """The assembled world: the plant hook, added disturbances, the ground station's

@@ -1,10 +1,12 @@
 """In-process mode: planner → control law → plant → sensors → control law, per tick.
 
 No links: the firmware's control law is called directly with the sensors' last readings
-(a zero-order hold) and the true velocities, and its τ (or PWM, with the full actuator
-chain) acts on the plant for the next 20 ms. Time is the integer tick index times
-20,000 µs; nothing reads the wall clock except the reported wall time. This is the loop
-the paper's tables are reproduced with; the lockstep mode with ideal links reproduces it.
+(a zero-order hold) — the fix, depth, IMU yaw and yaw rate, and the DVL's velocities, with
+the scenario's noise and resolution, as the CAN frames carry them in the other modes — and
+its τ (or PWM, with the full actuator chain) acts on the plant for the next 20 ms. Time is
+the integer tick index times 20,000 µs; nothing reads the wall clock except the reported
+wall time. This is the loop the paper's tables are reproduced with; the lockstep mode with
+ideal links reproduces it.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from typing import Any
 from firmware_py.reference.backstepping import Pose, body_errors
 from firmware_py.signals import CONTROL_PERIOD_US, Measurement
 from firmware_py.tick import TickFirmware
-from hil_bridge import assembly
+from hil_bridge import assembly, full_chain
 from hil_bridge.assembly import Sensors
 from hil_bridge.config import Config
 from hil_bridge.errors import ScenarioError
@@ -37,6 +39,8 @@ def run(
     plant_params = plant.params
     sensors = assembly.make_sensors(cfg)
     firmware = assembly.make_control_law(cfg) if law is None else law
+    if law is None:
+        full_chain.record_demand(firmware)  # a caller's law records as the caller built it
     nominal = assembly.make_controller_params(cfg).model
     ideal = cfg.actuators == "ideal"
 
@@ -90,10 +94,12 @@ def run(
             progress(k + 1, n_ticks)
     wall = wall_timer() - t_wall
     summary = summarize(cfg, ts, "inprocess")
-    report = getattr(firmware, "allocation_report", None)
-    if report is not None:
-        summary.allocation = report(ts.rows)
-    return RunResult(cfg, ts, summary, wall)
+    summary.allocation = full_chain.allocation_section([firmware], ts.rows)
+    demand = None
+    if getattr(firmware, "capacity_trace", None) is not None:  # a chain that records
+        rows = full_chain.capacity_rows([firmware], [True] * ts.rows)  # it ran every tick
+        demand = full_chain.demand_from_rows(ts, cfg, rows) if rows is not None else None
+    return RunResult(cfg, ts, summary, wall, demand)
 
 
 def _measure(sensors: Sensors, t_us: int, s: Any) -> Measurement:
@@ -108,9 +114,18 @@ def _measure(sensors: Sensors, t_us: int, s: Any) -> Measurement:
     imu = sensors.imu.sample(t_us, s)
     if imu is not None:
         last["yaw"] = imu.yaw
-    if len(last) < 4:  # before a sensor's first sample, the firmware sees its boot value
+        last["r"] = imu.yaw_rate if imu.yaw_rate is not None else 0.0
+    vel = sensors.dvl.sample(t_us, s)
+    if vel is not None:
+        last["u"], last["w"] = vel.u, vel.w
+    if len(last) < 7:  # before a sensor's first sample, the firmware sees its boot value
         last.setdefault("x", s.x)
         last.setdefault("y", s.y)
         last.setdefault("z", s.z)
         last.setdefault("yaw", math.remainder(s.theta, 2 * math.pi))
-    return Measurement(t_us, last["x"], last["y"], last["z"], last["yaw"], s.u, s.r, s.w)
+        last.setdefault("r", 0.0)  # the firmware's velocities before their first frame
+        last.setdefault("u", 0.0)
+        last.setdefault("w", 0.0)
+    return Measurement(
+        t_us, last["x"], last["y"], last["z"], last["yaw"], last["u"], last["r"], last["w"]
+    )

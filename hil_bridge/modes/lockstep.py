@@ -4,7 +4,7 @@ Planner → UART/MAVLink → STM32 → CAN → plant. One integer-µs scheduler 
 20 ms tick, in this order:
 
 1. t_k, priority 0 — the plant's nodes: the actuator node applies the PWM (or τ) frames
-   that have arrived, the plant is integrated to t_k, the IMU and depth nodes sample it and
+   that have arrived, the plant is integrated to t_k, the IMU, depth and DVL nodes sample it and
    send their CAN frames, the global locating system hands its fix to the Jetson;
 2. t_k, priority 1 — the Jetson: reference for t_k + 20 ms, position fix, heartbeat,
    commands, over the UART;
@@ -40,7 +40,8 @@ from hil_bridge import assembly
 from hil_bridge.config import Config
 from hil_bridge.errors import RunAborted
 from hil_bridge.faults.runtime import FaultRuntime
-from hil_bridge.lockstep_sections import link_section, timing_section
+from hil_bridge.full_chain import LawLog
+from hil_bridge.lockstep_sections import allocation_section, link_section, timing_section
 from hil_bridge.plant_node import PlantNode
 from hil_bridge.ports.can_emulated import EmulatedCanBus
 from hil_bridge.ports.gcs import GcsEndpoint
@@ -66,7 +67,7 @@ from hil_bridge.timeseries import TimeSeries, write_control_row, write_world_row
 from protocols.can_codec import acceptance_filters, receiving_messages
 
 ProgressFn = Callable[[int, int], None]
-SENSOR_NODES = ("act", "imu", "depth")
+SENSOR_NODES = ("act", "imu", "depth", "dvl")
 STORAGE_METADATA = "stm32_storage"  # the recording's metadata record of the STM32's storage
 
 
@@ -120,10 +121,12 @@ class LockstepRig:
     decoded_can: list[dict[str, Any]] = field(default_factory=list)
     faults: FaultRuntime | None = None  # the run's faults (None: it has none)
     tlog: TlogWriter | None = None  # the recording's MAVLink log, while recording
+    laws: LawLog = field(default_factory=LawLog)  # every control law the firmware started
 
     def replace_app(self, app: FirmwareApp) -> None:
         """A fresh firmware after a reset (a brown-out fault), listened to as the first."""
         self.app = app
+        self.laws.watch(app)
         if self.tlog is not None:
             listen_firmware(self, app, self.tlog)
 
@@ -154,7 +157,7 @@ def build(cfg: Config) -> LockstepRig:
     )
     # a software transmit queue in front of the 3 bxCAN mailboxes: one tick's frames fit
     stm32_can = bus.attach("stm32", rx_fifo_frames=c.rx_fifo_frames, tx_mailboxes=16)
-    act, imu, depth = (
+    act, imu, depth, dvl = (
         # each plant node's filter banks pass its DBC receive list (the STM32 sets its own)
         bus.attach(
             name,
@@ -169,7 +172,7 @@ def build(cfg: Config) -> LockstepRig:
     gcs = assembly.make_gcs(cfg)
     faults = FaultRuntime.for_config(cfg)
     world = assembly.build_world(
-        cfg, assembly.WorldPorts(clock, uart.a, act, imu, depth, gcs), faults
+        cfg, assembly.WorldPorts(clock, uart.a, act, imu, depth, gcs, dvl_can=dvl), faults
     )
     io = TickIo()
     pwm = CapturePwm(io)
@@ -181,6 +184,7 @@ def build(cfg: Config) -> LockstepRig:
         cfg, sched, uart, bus, world.jetson, app, world.plant_node, io, pwm, world.planner,
         world.nominal, gcs=gcs, faults=faults,
     )  # fmt: skip
+    rig.laws.watch(app)
     if faults is not None:
         faults.attach_lockstep(rig)  # bus faults, extra nodes, node events
     return rig
@@ -323,6 +327,7 @@ def run(
     summary = summarize(scn, ts, "lockstep")
     summary.timing = timing_section(fil)
     summary.links = link_section(fil)
+    summary.allocation, demand = allocation_section(fil, ts)
     summary.firmware_state = FirmwareState(
         final=fil.app.state.name,
         failsafe_entries=fil.app.counters.failsafe_entries,
@@ -333,4 +338,4 @@ def run(
         states = [(r.t_us, r.state.name) for r in fil.reports]
         summary.faults = fil.faults.records(states, fil.faults.firmware_apps())
     fatal = summary.timing.violations.fatal_lines(scn.timing.fatal)
-    return LockstepResult(RunResult(scn, ts, summary, wall), fil, outputs, fatal)
+    return LockstepResult(RunResult(scn, ts, summary, wall, demand), fil, outputs, fatal)

@@ -58,7 +58,14 @@ from hil_bridge.ports.wallclock import WallClock, signing_time_at
 from hil_bridge.processes.child import FIRMWARE, READY_TIMEOUT_S, WORLD
 from hil_bridge.processes.plan import LinkPlan, plan_links
 from hil_bridge.processes.reports import AGE_COLUMNS, CONTROL_COLUMNS
-from hil_bridge.processes.results import Collected, can_bits, link_section, merge, timing_section
+from hil_bridge.processes.results import (
+    Collected,
+    allocation_facts,
+    can_bits,
+    link_section,
+    merge,
+    timing_section,
+)
 from hil_bridge.processes.supervisor import Supervisor, hub_running, sigterm_raises
 from hil_bridge.recording import CandumpWriter, ChannelWriter, Recorder, TickView, TlogWriter
 from hil_bridge.recording import channels as ch
@@ -109,6 +116,7 @@ def run(
     links, link_facts = link_section(collected)
     summary.timing, summary.links = timing, links
     summary.realtime = {"timing": timing_facts, "links": link_facts}
+    summary.allocation, demand = allocation_facts(collected, ts, cfg)
     fw = collected.firmware
     if fw is not None:
         states = fw.rows[:, 0]
@@ -123,7 +131,7 @@ def run(
     files: list[Path] = []
     if out_dir is not None and cfg.output.mcap:
         files = _record(cfg, out_dir, ts, collected)
-    result = RunResult(cfg, ts, summary, collected.wall_s)
+    result = RunResult(cfg, ts, summary, collected.wall_s, demand)
     return RealtimeResult(result, timing.violations.fatal_lines(cfg.timing.fatal), files)
 
 

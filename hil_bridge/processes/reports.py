@@ -54,6 +54,9 @@ class FirmwareReport:
     phase_changes: list[tuple[int, int]]  # (first tick, phase [µs]) the coordinator sent
     # the firmware's detections: (time [µs], check, subject, state after)
     detections: list[tuple[int, str, str, str]] = field(default_factory=list)
+    # the full chain's summary section and per-tick capacity rows (full_chain), else None
+    allocation: dict[str, Any] | None = None
+    capacity: FloatArray | None = None
 
 
 @dataclass

@@ -9,6 +9,7 @@ import numpy as np
 
 from firmware_py.signals import CONTROL_PERIOD_US
 from firmware_py.stm32.app import State
+from hil_bridge import full_chain
 from hil_bridge.config import Config
 from hil_bridge.pacer import jitter_stats, spread
 from hil_bridge.ports.socketcand_hub import HubFrame
@@ -29,7 +30,7 @@ from hil_bridge.summary import (
     static_budget,
     with_schedule,
 )
-from hil_bridge.timeseries import COLUMNS, TimeSeries
+from hil_bridge.timeseries import COLUMNS, FloatArray, TimeSeries
 from protocols.timing import can_budget_bits, can_frame_bits, uart_budget_bytes
 
 
@@ -69,6 +70,18 @@ def merge(c: Collected, n_ticks: int) -> TimeSeries:
     # a tick without a control result applied zero τ (as the lockstep run records it)
     ts.data[:n, tau_u : tau_u + 6] = np.nan_to_num(ctl[:, n_td:], nan=0.0)
     return ts
+
+
+def allocation_facts(
+    c: Collected, ts: TimeSeries, cfg: Config
+) -> tuple[dict[str, Any] | None, dict[str, FloatArray] | None]:
+    """The ``allocation`` section the firmware process computed, and the per-tick demand
+    against capacity from its capacity rows and the merged series (None without the full
+    actuator chain)."""
+    fw = c.firmware
+    if fw is None or fw.capacity is None:
+        return None, None
+    return fw.allocation, full_chain.demand_from_rows(ts, cfg, fw.capacity)
 
 
 def _tick_counts(values: dict[int, int], n_ticks: int) -> list[int]:

@@ -20,7 +20,7 @@ from firmware_py.reference.backstepping import Pose, body_errors
 from firmware_py.signals import CONTROL_PERIOD_US
 from firmware_py.stm32.app import TickReport
 from firmware_py.stm32.hal import Hal, SerialPort
-from hil_bridge import assembly
+from hil_bridge import assembly, full_chain
 from hil_bridge.config import Config
 from hil_bridge.errors import RealtimeError
 from hil_bridge.faults.runtime import FaultRuntime
@@ -94,6 +94,8 @@ class FirmwareSide:
         )  # fmt: skip
         # the same firmware configuration as every other mode
         self.app = assembly.build_firmware(scn, hal)
+        self.laws = full_chain.LawLog()  # the allocation section and per-tick demand
+        self.laws.watch(self.app)
         self.io_ticks: list[dict[str, object]] = []
         self.phase_changes: list[tuple[int, int]] = []  # (first tick, phase [µs])
         self.mavlink_frames: list[tuple[int, bytes]] = []  # (receive time [µs], frame)
@@ -147,6 +149,7 @@ class FirmwareSide:
             self.io_ticks.append(io.to_json())
         app = self.app
         app.shutdown()  # an orderly end: the signing time is stored
+        ran = ~np.isnan(rows[:, 1 + len(AGE_COLUMNS)])  # the ticks with a control result
         return FirmwareReport(
             rows=rows,
             lateness_us=pacer.lateness_us,
@@ -164,6 +167,8 @@ class FirmwareSide:
             mavlink_frames=self.mavlink_frames,
             phase_changes=self.phase_changes,
             detections=[(d.t_us, d.check, d.subject, d.state.name) for d in app.detections],
+            allocation=full_chain.allocation_section(self.laws.laws, n_ticks),
+            capacity=full_chain.capacity_rows(self.laws.laws, ran.tolist()),
         )
 
     def close(self) -> None:
@@ -220,11 +225,13 @@ class WorldSide:
         self.gcs = assembly.make_gcs(scn)
         if self.gcs is not None:
             self._closers.append(self.gcs.close)
-        # one CAN connection carries the three plant nodes (a bench PC emulating them)
+        # one CAN connection carries the four plant nodes (a bench PC emulating them)
         self.faults = FaultRuntime.for_config(scn)  # world-side faults, and the live ones
         world = assembly.build_world(
             scn,
-            assembly.WorldPorts(self.clock, self.uart, self.act, self.can, self.can, self.gcs),
+            assembly.WorldPorts(
+                self.clock, self.uart, self.act, self.can, self.can, self.gcs, dvl_can=self.can
+            ),
             self.faults,
         )
         self.planner, self.jetson, self.node = world.planner, world.jetson, world.plant_node

@@ -33,6 +33,7 @@ from firmware_py.stm32.health import (
     tick_start_step,
     wrap_raw,
 )
+from protocols.can_codec import load_database
 
 LIM = SampleLimits(raw_min=-1000, raw_max=1000, rate_per_s=10_000, noise=5, gate=20)
 YAW = HealthParams().yaw
@@ -77,6 +78,7 @@ def test_the_check_and_subject_names_of_the_contract() -> None:
         assert name in CHECKS
     assert SUBJECTS == (
         "fix", "yaw", "depth", "reference", "act", "imu", "depth_node", "jetson", "stm32",
+        "velocity", "dvl_node",
     )  # fmt: skip
     assert len(set(CHECKS)) == len(CHECKS)
 
@@ -228,3 +230,27 @@ def test_an_input_is_lost_sooner_than_it_is_cleared_and_a_gap_is_not_a_reset() -
     p = HealthParams()
     assert p.refused_run_lost < p.accepted_run_cleared
     assert p.timing.gap_us < p.timing.watchdog_us
+
+
+def test_the_can_inputs_limits_follow_the_dbc_and_keep_their_physical_meaning() -> None:
+    db, p = load_database(), HealthParams()
+    for limits, message, signal in (
+        (p.yaw, "IMU_YAW", "Yaw"),
+        (p.depth, "DEPTH", "Depth"),
+        (p.velocity, "DVL_VEL", "Surge"),
+        (p.velocity, "DVL_VEL", "Heave"),
+    ):
+        sig = db.message(message).signal(signal)
+        if message != "IMU_YAW":  # the node saturates at the DBC's ends: they are refused
+            assert (limits.raw_min, limits.raw_max) == (sig.raw_min + 1, sig.raw_max - 1)
+        assert limits.future_us == health.CAN_STAMP_AHEAD_US
+    lsb = db.message("DEPTH").signal("Depth").scale  # [m] 0.1 mm
+    # the depth checks in metres, as they were when the frame's LSB was 1 mm
+    assert p.depth.rate_per_s * lsb == pytest.approx(2.0)  # [m/s]
+    assert p.depth.noise * lsb == pytest.approx(0.114)  # [m] 8·√2·10 mm
+    assert p.depth.gate * lsb == pytest.approx(0.180)  # [m]
+    assert p.depth_stuck.expected * lsb == pytest.approx(0.020)  # [m]
+    assert p.depth_fix.tolerance * lsb == pytest.approx(0.300)  # [m]
+    v = db.message("DVL_VEL").signal("Surge").scale  # [m/s] 0.1 mm/s
+    assert p.velocity.noise * v == pytest.approx(8 * 2**0.5 * 0.005, rel=1e-3)  # σ = 5 mm/s
+    assert p.velocity.gate == 0  # no observer predicts the DVL

@@ -3,9 +3,10 @@
 Random commands inside and far outside the actuators' reach (every branch of the priority:
 yaw clamped, horizontal budget, heave capacity with interpolation or bisection, the
 alternative order, zero slack), every parameter variant the configuration allows, and the
-PWM frames with their clamps, in RUN and FAILSAFE; and the C chain (law, allocation, PWM,
-the LESO fed the achieved τ) against the same steps in Python. (The Python chain's reversal
-hold, ``allocate_step_q``, is not ported yet.)
+PWM frames with their clamps, in RUN and FAILSAFE; the allocation with its reversal hold
+(``allocate_step_q``: the branch state carried over sequences of commands that cross the
+lower branch's end, from any state); and the C chain (law, allocation with the hold, PWM,
+the LESO fed the achieved τ) against the same steps in Python.
 """
 
 from __future__ import annotations
@@ -20,9 +21,12 @@ from firmware_py.reference.params import ControllerParams
 from firmware_py.signals import Measurement, Reference
 from firmware_py.stm32 import c_law
 from firmware_py.stm32.allocation import (
+    Q_TIE_LSB,
     AllocationQ,
     AllocParams,
+    BranchState,
     allocate_q,
+    allocate_step_q,
     atan_q31,
     quantize_params,
 )
@@ -103,6 +107,104 @@ def test_allocation_is_bit_exact(clib: ctypes.CDLL, variant: str) -> None:
     assert min(branches.values()) > 20  # every priority stage was exercised
 
 
+HOLD_VARIANTS = {
+    **ALLOC_VARIANTS,
+    "short-hold": (AllocParams(reversal_hold_ticks=3), 23, 28),
+    "no-hold": (AllocParams(reversal_hold_ticks=0), 23, 28),
+}
+
+
+def _hold_sequence(
+    rng: np.random.Generator, n: int, p: AllocParams, ff: int, mf: int
+) -> list[tuple[int, int, int]]:
+    """Commands that wander across the lower branch's end s_L = 2hc − |m| with heave asked
+    beyond what that end gives: runs of contested ticks (long enough for the count to
+    saturate), broken by runs up the upper branch and quiet ticks."""
+    hc = p.thrust_max_n * math.cos(p.ankle_limit_rad)  # [N]
+    v_max = 4 * p.thrust_max_n * math.sin(p.ankle_limit_rad)  # [N] heave at the tilt limit
+    out: list[tuple[int, int, int]] = []
+    while len(out) < n:
+        m = rng.uniform(-1.2, 1.2) * hc  # [N] the run's yaw demand
+        s_l = max(0.0, 2 * hc - abs(m))
+        kind = rng.random()
+        length = int(rng.integers(1, 120))
+        su, sw = rng.choice([-1.0, 1.0]), rng.choice([-1.0, 1.0])
+        u0, w0 = s_l + rng.uniform(0.1, 1.9) * hc, rng.uniform(0.5, 1.05) * v_max
+        for _ in range(length):
+            if kind < 0.6:  # up the upper branch with more heave than the lower's end gives
+                u = u0 + rng.normal(0.0, 0.02) * hc
+                w = w0 + rng.normal(0.0, 0.01) * v_max
+            elif kind < 0.8:  # far up the upper branch
+                u = rng.uniform(2.5, 4.0) * hc
+                w = rng.uniform(0.0, 1.0) * p.thrust_max_n
+            else:  # quiet
+                u = rng.uniform(-0.5, 0.5) * hc
+                w = rng.uniform(-0.3, 0.3) * p.thrust_max_n
+            tau = (su * u * 2.0**ff, sw * w * 2.0**ff, m * p.lever_arm_m * 2.0**mf)
+            out.append(tuple(int(np.clip(x, INT32_MIN, INT32_MAX)) for x in tau))  # type: ignore[arg-type]
+    return out[:n]
+
+
+def _c_step(
+    lib: ctypes.CDLL, q: c_law.AllocParamsC, st: c_law.BranchStateC, tau: tuple[int, int, int]
+) -> tuple[AllocationQ, list[int]]:
+    counters = (ctypes.c_uint32 * 3)()
+    out = c_law.AllocationC()
+    lib.tasr_allocate_step(ctypes.byref(q), ctypes.byref(st), *tau, counters, ctypes.byref(out))
+    return _allocation(out), list(counters)
+
+
+@pytest.mark.parametrize("variant", sorted(HOLD_VARIANTS))
+def test_reversal_hold_is_bit_exact(clib: ctypes.CDLL, variant: str) -> None:
+    params, ff, mf = HOLD_VARIANTS[variant]
+    q = quantize_params(params, ff, mf)
+    qc = c_law.alloc_params_c(q)
+    rng = np.random.default_rng([RNG_SEED, 70 + sorted(HOLD_VARIANTS).index(variant)])
+    seen = {"held": 0, "expired": 0, "upper": 0, "restart": 0}
+    bad = []
+    state, cst = BranchState(), c_law.BranchStateC()
+    for k, tau in enumerate(_hold_sequence(rng, 6000, params, ff, mf)):
+        counters = [0, 0, 0]
+        nxt, want = allocate_step_q(q, state, *tau, counters=counters)
+        got = _c_step(clib, qc, cst, tau)
+        if got != (want, counters) or BranchState(bool(cst.upper), cst.held_ticks) != nxt:
+            bad.append((k, tau, state))
+            cst.upper, cst.held_ticks = nxt.upper, nxt.held_ticks  # go on from Python's
+        seen["held"] += nxt.held_ticks > state.held_ticks
+        # the count reached the hold: the upper branch is allowed again
+        seen["expired"] += 0 < q.reversal_hold_ticks == state.held_ticks and nxt.upper
+        seen["upper"] += nxt.upper
+        seen["restart"] += state.held_ticks > 0 and nxt.held_ticks == 0
+        state = nxt
+    assert bad[:5] == []
+    if q.reversal_hold_ticks and params.heave_over_surge:
+        assert min(seen.values()) > 0, seen  # every rule of the hold was exercised
+
+
+def test_reversal_hold_from_any_state_and_command(clib: ctypes.CDLL) -> None:
+    # every branch state (the count beyond the hold too) with commands anywhere in int32
+    # and at the lower branch's end ± the tie LSBs
+    params = AllocParams()
+    q = quantize_params(params)
+    qc = c_law.alloc_params_c(q)
+    rng = np.random.default_rng([RNG_SEED, 80])
+    taus = _commands(rng, 800, params, 23, 28)
+    s_l = 2 * q.hc  # m = 0
+    taus += [(s_l + d, w, 0) for d in (-2, -1, 0, 1, 2) for w in (q.fm * 3, -q.fm * 4)]
+    taus += [(s_l + 5, -(q.fm * 3 + d * Q_TIE_LSB), 0) for d in range(-3, 4)]
+    bad = []
+    for tau in taus:
+        states = [BranchState(False, n) for n in (0, 49, 50, 77)]
+        for st in (*states, BranchState(True, 0), BranchState(True, 12)):
+            counters = [0, 0, 0]
+            nxt, want = allocate_step_q(q, st, *tau, counters=counters)
+            cst = c_law.BranchStateC(st.upper, st.held_ticks)
+            got = _c_step(clib, qc, cst, tau)
+            if got != (want, counters) or BranchState(bool(cst.upper), cst.held_ticks) != nxt:
+                bad.append((tau, st))
+    assert bad[:5] == []
+
+
 def test_atan_is_bit_exact(clib: ctypes.CDLL) -> None:
     fn = clib.tasr_atan_q31
     fn.restype, fn.argtypes = ctypes.c_int32, [ctypes.c_int32]
@@ -171,26 +273,30 @@ def _spiral_inputs(k: int) -> tuple[Measurement, Reference]:
 
 
 def test_chain_tick_is_the_python_chain_step_by_step(clib: ctypes.CDLL) -> None:
-    # tasr_chain_tick = control step, allocate_q, PWM frame, LESO with the achieved τ
+    # tasr_chain_tick = control step, allocate_step_q, PWM frame, LESO with the achieved τ
     pq, q, pwm = params_q(ControllerParams()), quantize_params(), PwmParams()
     cp = c_law.ChainParams(c_law.law_params_c(pq), c_law.alloc_params_c(q), c_law.pwm_params_c(pwm))
     cs = c_law.ChainState()
-    state, counters = ControlStateQ(), [0] * 6
+    state, counters, branch = ControlStateQ(), [0] * 6, BranchState()
     out, alloc, pulses = c_law.ControlOut(), c_law.AllocationC(), (ctypes.c_uint16 * 18)()
     reduced = 0
     for k in range(400):
-        m, r = (f(x) for f, x in zip((measurement_q, reference_q), _spiral_inputs(k), strict=True))
-        state, o = control_step_q(pq, state, m, r)  # type: ignore[arg-type]
-        a = allocate_q(q, o.tau_u, o.tau_w, o.tau_r, counters=counters, index=0)
+        meas, ref = _spiral_inputs(k)
+        m, r = measurement_q(meas), reference_q(ref)
+        state, o = control_step_q(pq, state, m, r)
+        branch, a = allocate_step_q(
+            q, branch, o.tau_u, o.tau_w, o.tau_r, counters=counters, index=0
+        )
         frame = pwm_frame(a.F_q, a.gamma_q, PwmMode.RUN, pwm, counters=counters, index=3)
         state = observer_step_q(pq, state, (a.tau_u_q, a.tau_w_q, a.tau_r_q))
         reduced += a.sat_surge or a.sat_heave or a.sat_yaw
         clib.tasr_chain_tick(
-            ctypes.byref(cp), ctypes.byref(cs), ctypes.byref(c_law.meas_c(m)),  # type: ignore[arg-type]
-            ctypes.byref(c_law.ref_c(r)), ctypes.byref(out), ctypes.byref(alloc), pulses,  # type: ignore[arg-type]
+            ctypes.byref(cp), ctypes.byref(cs), ctypes.byref(c_law.meas_c(m)),
+            ctypes.byref(c_law.ref_c(r)), ctypes.byref(out), ctypes.byref(alloc), pulses,
         )  # fmt: skip
         assert c_law.out_from_c(out, o.sat) == o, k
         assert (_allocation(alloc), tuple(pulses)) == (a, frame), k
         assert c_law.state_from_c(cs.law) == state, k
+        assert BranchState(bool(cs.branch.upper), cs.branch.held_ticks) == branch, k
         assert (list(cs.counters), cs.allocation_reduced_ticks) == (counters, reduced), k
     assert reduced > 0  # the start-up transient asks more than the jets give

@@ -1,9 +1,12 @@
 """firmware = "c" in the loop: the whole spiral gives the fixed firmware's outputs, byte for byte.
 
-In process (ideal actuators and the full chain) and in lockstep over the emulated links,
-summary.json is identical apart from the firmware's name and timeseries.npz is identical;
-the 100 s main-job recording made with firmware = fixed replays through firmware = c with
-every UART byte, CAN frame and PWM pulse equal.
+In process the C law runs (ideal actuators, and the full chain with the allocation's
+reversal hold); in lockstep and in replay the whole STM32 app runs in C (state machine,
+fault detection, MAVLink and CAN glue, telemetry, the law). Over the emulated links
+summary.json is identical apart from the firmware's name and timeseries.npz is identical,
+with ideal actuators and with the full chain; the 100 s main-job recording made with
+firmware = fixed (5000 ticks) replays through the C app with every UART byte, CAN frame
+and PWM pulse equal.
 """
 
 from __future__ import annotations
@@ -15,8 +18,12 @@ from typing import Any
 
 import pytest
 
+from firmware_py.stm32.c_app import CFirmwareApp
+from firmware_py.stm32.c_law import CControlChain, CControlLaw
+from hil_bridge import assembly, config
 from hil_bridge.cli import main
 from hil_bridge.commands.replay import replay
+from hil_bridge.ports.taps import ReplayHal
 
 QUIET = ["--quiet", "--set", "output.figures=false"]
 
@@ -79,7 +86,30 @@ def test_lockstep_spiral_is_identical(
 
 
 @pytest.mark.slow
+def test_lockstep_full_chain_spiral_is_identical(clib: ctypes.CDLL, tmp_path: Path) -> None:
+    # the C app's laws mirrored for the allocation section (LawLog watches its factory)
+    fixed = _run(tmp_path / "fixed", "actuators=full", "firmware=fixed")
+    c = _run(tmp_path / "c", "actuators=full", "firmware=c")
+    assert fixed["ticks"] == 5000 and fixed["allocation"]["ticks_reduced"] > 0
+    _same_but_firmware(fixed, c)
+    npz = [(tmp_path / fw / "timeseries.npz").read_bytes() for fw in ("fixed", "c")]
+    assert npz[0] == npz[1]
+
+
+def test_firmware_c_builds_the_c_app(clib: ctypes.CDLL) -> None:
+    cfg = config.load("spiral").with_overrides(["firmware=c"])
+    hal = ReplayHal().hal
+    app = assembly.build_firmware(cfg, hal)  # what every mode and replay build
+    assert isinstance(app, CFirmwareApp)
+    assert isinstance(app.control_factory(), CControlLaw)
+    full = assembly.build_firmware(cfg.with_overrides(["actuators=full"]), ReplayHal().hal)
+    assert isinstance(full.control_factory(), CControlChain)
+
+
+@pytest.mark.slow
 def test_main_job_recording_replays_through_c(clib: ctypes.CDLL, lockstep_fixed: Path) -> None:
-    res = replay(lockstep_fixed / "run.mcap", ["firmware=c"])
+    res = replay(lockstep_fixed / "run.mcap", ["firmware=c"])  # the whole app in C
     assert res.ticks == 5000
     assert res.identical and res.differing_ticks == 0 and res.first is None
+    changed = replay(lockstep_fixed / "run.mcap", ["firmware=c", "controller=leso-bsc"])
+    assert changed.differing_ticks > 4000  # the comparison sees a changed firmware

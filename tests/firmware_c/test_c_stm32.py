@@ -1,16 +1,20 @@
-"""The STM32F405 image: cross build, flash and RAM against the part, no float, QEMU boot.
+"""The STM32F405 images: cross build, flash and RAM against the part, no float, QEMU boot.
 
-The image holds the golden vectors of the whole 100 s spiral (5000 ticks); under
+The golden-vector image holds the vectors of the whole 100 s spiral (5000 ticks); under
 ``qemu-system-arm -M netduinoplus2`` it runs them paced by SysTick at 50 Hz and reports over
 USART1 the checksums of every output, which must equal the Python firmware's, and the
-SysTick counts each tick took (QEMU's -icount makes them a count of instructions).
+SysTick counts each tick took (QEMU's -icount makes them a count of instructions). The app
+image holds a recording's first 750 ticks of HAL traffic and runs the whole firmware app
+on them: the checksum of everything it writes must equal the recording's outputs.
 """
 
 from __future__ import annotations
 
+import importlib.util
 import re
 import subprocess
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -102,3 +106,61 @@ def test_qemu_runs_the_vectors_bit_exact(image: tuple[Path, Path, str], qemu_bin
     per_insn = SYSCLK_HZ * 2**ICOUNT_SHIFT * 1e-9
     worst = (cycles["law_max"] + cycles["actuators_max"]) / per_insn
     assert 1000 < cycles["law_mean"] / per_insn < worst < 0.05 * TICK_BUDGET_CYCLES
+
+
+def test_the_app_cross_compiles_for_the_part(
+    arm_toolchain: str, tmp_path_factory: pytest.TempPathFactory
+) -> None:
+    # the app (state machine, links, health) for the Cortex-M4, every warning an error
+    log = c_law.run_make("stm32-app", STM32_OUT=str(tmp_path_factory.mktemp("stm32-app")))
+    rows = re.findall(r"^\s*(\d+)\s+\d+\s+\d+\s+\d+\s+\w+\s+\S+/(\w+)\.o$", log, re.M)
+    sizes = {name: text for text, name in rows}
+    assert set(sizes) == {"app", "health", "signing_time", "mavlink_link", "can_link"}, log
+    text = sum(int(v) for v in sizes.values())
+    assert 0 < text < 64 * 1024  # [B] its code: well inside the part's 1 MiB of flash
+
+
+APP_IMAGE_TICKS = 750  # [ticks] 15 s of the spiral: arming, the start-up transient, tracking
+
+
+def _tool(name: str) -> Any:
+    """A build script of firmware_c/tools/ as a module (they are not a package)."""
+    path = c_law.SOURCE_DIR / "tools" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.parametrize("actuators", ["ideal", "full"])
+def test_the_app_image_gives_the_recorded_outputs_under_qemu(
+    qemu_binary: str, tmp_path: Path, actuators: str
+) -> None:
+    # the whole app, cross-built (newlib's libm, soft-float doubles), on a replay HAL: the
+    # checksum of every pulse, CAN frame and UART byte it writes equals the recording's
+    rec = tmp_path / "run"
+    argv = ["run", "spiral", "--quiet", "--out", str(rec), "--set", "output.figures=false"]
+    argv += ["--set", f"actuators={actuators}", "--set", f"duration_s={APP_IMAGE_TICKS // 50}"]
+    assert main(argv) == 0
+    out = tmp_path / "stm32"
+    log = c_law.run_make(
+        "stm32-app-image", REPLAY=str(rec / "run.mcap"), REPLAY_TICKS=str(APP_IMAGE_TICKS),
+        STM32_OUT=str(out),
+    )  # fmt: skip
+    assert 0 < _kib(log, "flash") < FLASH_BYTES and 0 < _kib(log, "RAM") < SRAM_BYTES
+    qemu = subprocess.run(
+        [qemu_binary, "-M", "netduinoplus2", "-nographic", "-monitor", "none", "-serial",
+         "stdio", "-semihosting-config", "enable=on,target=native",
+         "-icount", f"shift={ICOUNT_SHIFT},sleep=off", "-kernel",
+         str(out / "app-image" / "tasr_app.elf")],
+        capture_output=True, text=True, timeout=QEMU_TIMEOUT_S, check=True,
+    ).stdout  # fmt: skip
+    got = dict(re.findall(r"(\w+)=(0x[0-9a-f]+|\d+)", qemu))
+    gen_app_replay = _tool("gen_app_replay")
+    _, _, ticks = gen_app_replay.read_ticks(rec / "run.mcap", APP_IMAGE_TICKS)
+    assert int(got["ticks"]) == len(ticks) == APP_IMAGE_TICKS
+    assert int(got["app_fnv"], 16) == gen_app_replay.expected_checksum(ticks), qemu
+    assert int(got["state"]) == 2  # TRACKING at the end
+    worst = int(got["cycles_max"]) / (SYSCLK_HZ * 2**ICOUNT_SHIFT * 1e-9)  # instructions
+    assert worst * 1.6 < 0.1 * TICK_BUDGET_CYCLES  # the whole app: < 10 % of the tick

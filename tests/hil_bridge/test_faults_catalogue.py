@@ -11,6 +11,7 @@ the other tables it must agree with.
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -58,7 +59,8 @@ def entry_config(entry: Entry, recordings: dict[str, Path]) -> Config:
 def test_each_entry_gets_its_documented_reaction(entry: Entry, recordings: dict[str, Path]) -> None:
     cfg = entry_config(entry, recordings)
     if injector_class(entry).__name__ == "RunAbort":
-        with pytest.raises(RunAborted, match=r"t = 1\.001 s \(fault\[0\]\)"):
+        stop_s = START_S + cfg.link.stm32_phase_us * 1e-6  # the first firmware tick after it
+        with pytest.raises(RunAborted, match=re.escape(f"t = {stop_s:.3f} s (fault[0])")):
             lockstep.run(cfg)
         return
     res = lockstep.run(cfg)  # no entry may crash the run

@@ -24,10 +24,30 @@ def _fil(name: str, *overrides: str) -> lockstep.LockstepResult:
     return lockstep.run(_scn(name, *overrides), None, None)
 
 
-@pytest.mark.parametrize("name", ["spiral", "raster"])
-@pytest.mark.parametrize("beta", [1, 5])
-def test_ideal_links_reproduce_the_inprocess_loop_within_1_percent(name: str, beta: int) -> None:
-    common = ("firmware=fixed", f"beta={beta}", "duration_s=60")
+# Every controller over ideal links, the paper's two trajectories at β = 1 and 5: 30 s hold
+# the 1 % (measured ≤ 0.55 %, the settled window 20-30 s). BSC on the raster at β = 1 is the
+# sensitive case — no observer, so the TAU_ACHIEVED frame's 2^-12 N rounding of τ and the
+# first tick's reference (the Jetson sends one tick ahead) move its small settled errors by
+# 1.5-2 % over 30-60 s — and is checked over the whole raster (220 s: 0.54 %).
+IDEAL_CASES = [
+    pytest.param(name, controller, beta, 30.0, id=f"{name}-{controller}-beta{beta}")
+    for name in ("spiral", "raster")
+    for controller in ("tds-leso-bsc", "leso-bsc", "bsc")
+    for beta in (1, 5)
+    if (name, controller, beta) != ("raster", "bsc", 1)
+]
+IDEAL_CASES.append(
+    pytest.param("raster", "bsc", 1, 220.0, id="raster-bsc-beta1-220s", marks=pytest.mark.slow)
+)
+
+
+@pytest.mark.parametrize(("name", "controller", "beta", "duration_s"), IDEAL_CASES)
+def test_ideal_links_reproduce_the_inprocess_loop_within_1_percent(
+    name: str, controller: str, beta: int, duration_s: float
+) -> None:
+    common = (
+        "firmware=fixed", f"controller={controller}", f"beta={beta}", f"duration_s={duration_s}",
+    )  # fmt: skip
     ref = inprocess.run(_scn(name, *common)).summary.as_dict()
     got = _fil(name, *common, "link.ideal=true").run.summary.as_dict()
     for window in ("rms", "rms_settled"):

@@ -68,8 +68,15 @@ def test_mavutil_reads_the_tlog(run_dir: Path) -> None:
         bytes.fromhex(m["uart_in"])
         for _, _, m in read_messages(run_dir / "run.mcap", ["/stm32/io"])
     )
-    read = Counter(name for name, _ in mavlink_frames(uart_in))
+    # a frame whose tail had not arrived by the last tick was never parsed: not logged
+    read = Counter(name for name, frame in mavlink_frames(uart_in) if _complete(frame))
     assert counts["SET_POSITION_TARGET_LOCAL_NED"] == read["SET_POSITION_TARGET_LOCAL_NED"] > 100
+
+
+def _complete(frame: bytes) -> bool:
+    """All of a MAVLink 2 frame's bytes are there (10 B header, payload, 2 B CRC, signature)."""
+    signature = 13 if len(frame) > 2 and frame[2] & 0x01 else 0
+    return len(frame) >= 10 and len(frame) == 10 + frame[1] + 2 + signature
 
 
 def test_cantools_decodes_the_candump_log(run_dir: Path) -> None:

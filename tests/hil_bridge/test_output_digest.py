@@ -4,12 +4,10 @@ The lockstep ``summary.json`` and ``timeseries.npz`` of the default scenario (th
 β = 1) and of the raster at β = 5 are hashed. A change that alters these numbers on purpose
 updates the digests in the same commit and says so in its message.
 
-Last changed on purpose by the fault-injection and link-security work: summary.json gains
-the `faults` records and the `clock`, `realtime` and `fault` parameters, the authenticated
-PWM frame (PWM_AUTH) adds CAN load, every Jetson message and both heartbeats are signed
-(UART bytes), the bxCAN receive path adds node counters, and a run lets its last tick's
-frames finish whether or not it records. The time series (every tracking number) did not
-change.
+Last changed on purpose by the tracking-over-the-links work: the Jetson sends the position
+fix first and the STM32 ticks 5 ms after the sensor instant (the fix of t_k is used at tick
+k), a DVL node sends measured velocities over CAN (BSC's u, r, w), the IMU sends its yaw
+rate, and the DEPTH frame's LSB is 0.1 mm (was 1 mm): every tracking number moves.
 """
 
 from __future__ import annotations
@@ -23,12 +21,12 @@ from hil_bridge.cli import main
 
 DIGESTS = {
     "spiral": {
-        "summary.json": "3ec173b3f09062267072c9e2df7b38bcd3758b72970d51318be713716edfada6",
-        "timeseries.npz": "b50084ebd093f6e7b622b509f32e7ce68951ced477fe033c83bd32ba6e078c5d",
+        "summary.json": "e1cbdb1ac450f79b01b69dfa01b3984e1ca61c020e3d1fca74e982c74da512f7",
+        "timeseries.npz": "bd0c997de673ed17f1f4da6e5e87fac034489f3df2d90392e47d9e8b32941032",
     },
     "raster": {
-        "summary.json": "b85cbb66853db3cc09ea0e1f6b6941ca4aa955c53e267216f93db7f287c6f701",
-        "timeseries.npz": "a3dcd8c9459a302d05d64f44d01d557ab496cf9988d33c1342bfa027f3449aea",
+        "summary.json": "a0cddf7f4773905b8db691d00a83ac286b6f5801c8aff4c0b3d6bc75dabedbb2",
+        "timeseries.npz": "8ff0f797fa42641cda6eb91301e50e59e49f2a252ec7fbdfc299bc1a8d273179",
     },
 }
 

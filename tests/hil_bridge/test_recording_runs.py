@@ -122,10 +122,14 @@ def test_state_changes_are_logged(runs: dict[str, Any]) -> None:
 def test_can_decoded_has_physical_values(runs: dict[str, Any]) -> None:
     frames = [f for m in by_topic(runs["clean"], "/can/decoded") for f in m["frames"]]
     names = {f["name"] for f in frames}
-    assert {"IMU_YAW", "DEPTH", "PWM_CMD_0", "TAU_ACHIEVED"} <= names
+    assert {"IMU_YAW", "DEPTH", "DVL_VEL", "PWM_CMD_0", "TAU_ACHIEVED"} <= names
     for f in frames:
         assert f["physical"].keys() == f["fields"].keys()
         if f["name"] == "IMU_YAW":
             assert f["physical"]["Yaw"] == pytest.approx(f["fields"]["Yaw"] * 1e-4)
+            assert f["physical"]["YawRate"] == pytest.approx(f["fields"]["YawRate"] * 1e-4)
         if f["name"] == "DEPTH":
-            assert f["physical"]["Depth"] == pytest.approx(f["fields"]["Depth"] * 1e-3)
+            assert f["physical"]["Depth"] == pytest.approx(f["fields"]["Depth"] * 1e-4)
+        if f["name"] == "DVL_VEL":
+            assert f["physical"]["Surge"] == pytest.approx(f["fields"]["Surge"] * 1e-4)
+            assert f["physical"]["Heave"] == pytest.approx(f["fields"]["Heave"] * 1e-4)

@@ -163,7 +163,7 @@ def test_the_budget_check_counts_each_receivers_queue() -> None:
     spoof = budget.ExtraCanTraffic("spoof", 0x110, 8, 800.0)
     c = budget.can_budget(1_000_000, (spoof,))
     stm32 = next(q for q in c.queues if q.node == "STM32")
-    assert stm32.frames == 5 + 16 and not stm32.fits and not c.fits
+    assert stm32.frames == 7 + 16 and not stm32.fits and not c.fits  # its 7 ids + the spoof
     assert "STM32 receive queue" in c.not_fitting
     benign = budget.ExtraCanTraffic("benign", 0x7FF, 8, 800.0)
     assert budget.can_budget(1_000_000, (benign,)).fits

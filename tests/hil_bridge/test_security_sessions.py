@@ -146,7 +146,7 @@ def test_a_jetson_restarting_with_its_clock_reset_recovers(
         def boot(now: int) -> None:
             ports = assembly.WorldPorts(
                 rig.sched.clock, old.uart, rig.plant_node.act_port, rig.plant_node.imu_port,
-                rig.plant_node.depth_port, jetson_nv=old.nv,
+                rig.plant_node.depth_port, jetson_nv=old.nv, dvl_can=rig.plant_node.dvl_port,
             )  # fmt: skip
             fresh = assembly.make_jetson(rig.scn, rig.planner, ports, clock_reset=True)
             rig.plant_node.on_fix = fresh.set_fix

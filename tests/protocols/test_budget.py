@@ -112,6 +112,13 @@ def test_can_budget_from_the_dbc() -> None:
     assert pwm.frame_bits == 135 and pwm.rate_hz == 50
     hb = next(r for r in c.rows if r.name == "ACT_HB")
     assert hb.average_bits == pytest.approx(hb.frame_bits / 5)
+    # the DVL: its 50 Hz velocity frame and 10 Hz heartbeat, in the STM32's receive queue
+    dvl = next(r for r in c.rows if r.name == "DVL_VEL")
+    assert (dvl.arbitration_id, dvl.dlc, dvl.rate_hz, dvl.frame_bits) == (0x130, 6, 50, 115)
+    assert next(r for r in c.rows if r.name == "DVL_HB").rate_hz == 10
+    stm32 = next(q for q in c.queues if q.node == "STM32")
+    assert {"DVL_VEL", "DVL_HB"} <= set(stm32.messages) and stm32.frames == 7 and stm32.fits
+    assert bd.can_budget(125_000).fits  # 71 % worst case at 125 kbit/s
 
 
 def test_extra_can_traffic_that_overflows_names_the_lowest_priority_frames() -> None:

@@ -112,7 +112,7 @@ def test_physical_to_raw_rounds_half_away_and_saturates() -> None:
         yaw.to_raw(float("nan"))
     assert yaw.from_raw(31416) == pytest.approx(3.1416)
     depth = DB.message("DEPTH").signal("Depth")
-    assert depth.to_raw(25.0005) == 25001 and depth.unit == "m"
+    assert depth.to_raw(25.00005) == 250001 and depth.unit == "m"  # 0.1 mm LSB
     assert [round_half_away(x) for x in (2.5, -2.5, 1.49, -0.5)] == [3, -3, 1, -1]
 
 

@@ -52,7 +52,7 @@ def test_each_bad_kind_is_counted() -> None:
     t = 80_000
     got = feed(good[4])  # counters 2, 3 never arrived
     assert isinstance(got, DecodedCanFrame) and got.lost_before == 2
-    oor = pack_unchecked(depth, 5, [300_001])  # CRC fine, value beyond the DBC range
+    oor = pack_unchecked(depth, 5, [depth.signal("Depth").raw_max + 1])  # CRC fine, beyond range
     t = 100_000
     assert rx.feed_raw(depth.frame_id, oor, t) is None
     assert feed(good[5], 50) is not None  # the refused frame did not take counter 5

@@ -15,6 +15,7 @@ def _frames() -> tuple[list[CanFrame], list[int]]:
     """Frames for the STM32's receiver, good and refused: (frames, indices of the good)."""
     tx = CanTransmitter()
     depth = DB.message("DEPTH")
+    too_deep = depth.signal("Depth").raw_max + 1
     d0, d1, _, _, d4 = (tx.frame("DEPTH", [k * 100]) for k in range(5))
     yaw = tx.frame("IMU_YAW", {"Yaw": -31416, "YawRate": 1234})
     bad_crc = bytearray(d1[1])
@@ -28,7 +29,7 @@ def _frames() -> tuple[list[CanFrame], list[int]]:
         (0x555, b"\x00"),  # not in the DBC
         (0x200, bytes(8)),  # PWM_CMD_0: filtered, not for this node
         yaw,  # good
-        (depth.frame_id, pack_unchecked(depth, 2, [300_001])),  # out of range
+        (depth.frame_id, pack_unchecked(depth, 2, [too_deep])),  # out of range
         d4,  # good: counter 1 -> 4 is a jump (the refused frame took none), accepted
     ]
     # 20 ms apart, as the DEPTH node sends them: the jump 1 -> 4 fits the time since

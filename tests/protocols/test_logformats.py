@@ -166,6 +166,6 @@ def test_cantools_decode_reads_our_candump(tmp_path: Path) -> None:
     lines = out.strip().splitlines()
     assert len(lines) == len(frames)
     assert "PWM_CMD_0(" in lines[0] and "Pulse00: 1500 us" in lines[0]
-    assert sum("DEPTH(" in ln and "Depth: 12.349 m" in ln for ln in lines) == 1
+    assert sum("DEPTH(" in ln and "Depth: 1.2349 m" in ln for ln in lines) == 1
     assert "IMU_YAW(" in lines[5] and "Yaw: 0.0 rad" in lines[5]
     assert load_database().by_name["DEPTH"].frame_id == 0x120

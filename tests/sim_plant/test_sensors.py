@@ -1,4 +1,4 @@
-"""Sensors: period, latency, quantization, yaw wrap, seeded noise, depth and pressure."""
+"""Sensors: period, latency, quantization, yaw wrap, seeded noise, depth and pressure, DVL."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ from sim_plant.errors import PlantInputError, PlantParameterError
 from sim_plant.sensors import (
     ATMOSPHERE_PA,
     DepthSensor,
+    Dvl,
     Imu,
     PositionFix,
     SensorParams,
@@ -180,3 +181,22 @@ def test_bad_sensor_options_are_refused() -> None:
         Imu(rate_noise_std=-1.0)
     with pytest.raises(PlantParameterError, match="atmosphere_pa"):
         DepthSensor(atmosphere_pa=0.0)
+
+
+def test_dvl_measures_surge_and_heave_with_its_noise_and_resolution() -> None:
+    truth = PlantState(1.0, 2.0, -3.0, 0.4, 0.31234, 0.2, -0.05678)
+    ideal = Dvl().sample(0, truth)
+    assert ideal is not None and (ideal.t_us, ideal.u, ideal.w) == (0, 0.31234, -0.05678)
+    q = Dvl(SensorParams(quantization=1e-4)).sample(0, truth)
+    assert q is not None and q.u == pytest.approx(0.3123) and q.w == pytest.approx(-0.0568)
+    assert round(q.u / 1e-4) * 1e-4 == q.u  # on the grid the DVL_VEL frame carries exactly
+    # seeded noise on both axes, the same for a seed, another for another seed
+    runs = []
+    for seed in (7, 7, 8):
+        d = Dvl(SensorParams(noise_std=0.01), seed=seed)
+        runs.append([d.sample(t, truth) for t in range(0, 2_000_000, 20_000)])
+    assert runs[0] == runs[1] != runs[2]
+    u = np.array([r.u for r in runs[0] if r is not None])
+    w = np.array([r.w for r in runs[0] if r is not None])
+    assert u.std() == pytest.approx(0.01, rel=0.25) and w.std() == pytest.approx(0.01, rel=0.25)
+    assert abs(float(np.corrcoef(u, w)[0, 1])) < 0.3  # independent axes

@@ -11,8 +11,11 @@
  * at most 9 breakpoints of H(tau_u, m) = P(|A12|) + P(|A34|) and finds one root (exact
  * interpolation on affine pieces, 27 bisection steps on circle-limited ones).
  *
- * This is allocate_q, one tick without memory. The reversal hold of allocate_step_q (the
- * lower branch kept while heave is short) is not ported yet: it is being reworked.
+ * tasr_allocate is allocate_q, one tick without memory; tasr_allocate_step is
+ * allocate_step_q, what the firmware runs: with the reversal hold, which keeps the lower
+ * branch of H (|tau_u| + |m| <= 2 hc, each pair's jets pushing the same way) while heave is
+ * short and surge asks beyond it, for at most reversal_hold_ticks consecutive ticks, and
+ * only where that costs no heave (16 LSB), so that two jets do not reverse back and forth.
  */
 #ifndef TASR_ALLOCATION_H
 #define TASR_ALLOCATION_H
@@ -24,6 +27,9 @@
 #define TASR_ALLOC_GAMMA_FRAC 22 /* Q9.22 [rad] ankle angles */
 #define TASR_ALLOC_BISECT_STEPS 27 /* 3.8 N 2^23 < 2^27 LSB: the bisection ends at 1 LSB */
 #define TASR_ALLOC_TIE_LSB 3     /* [Q8.23 LSB] capacities this close are a tie */
+/* [Q8.23 LSB] 1.9 uN: the branches' best heave differ by rounding alone below this (6 LSB
+ * at |m| = 0: t 2hc against the thrust circle's sqrt), so holding costs no heave */
+#define TASR_ALLOC_HOLD_TIE_LSB 16
 
 /* Counter offsets (sat[index + TASR_ALLOC_SAT_*]). */
 enum {
@@ -48,7 +54,14 @@ typedef struct {
     int32_t gamma_max;        /* Q9.22 [rad] gamma_max */
     int32_t heave_over_surge; /* stage 3 order: heave before surge (1) or surge kept (0) */
     int32_t heave_slack;      /* Q8.23 [N] heave shortfall accepted before surge is given up */
+    int32_t reversal_hold_ticks; /* [ticks] the lower branch held while heave is short */
 } tasr_alloc_params_t;
+
+/* The reversal hold's memory between ticks (allocation.BranchState). */
+typedef struct {
+    int32_t upper;      /* the last allocation was on the upper branch (|u| + |m| > 2 hc) */
+    int32_t held_ticks; /* consecutive ticks the upper branch was asked for and refused */
+} tasr_branch_state_t;
 
 /* Result: F in Q8.23 [N], gamma in Q9.22 [rad], the ACHIEVED tau = B(gamma) F in the
  * input formats, and which components were reduced. */
@@ -71,5 +84,11 @@ int32_t tasr_atan_q31(int32_t x_q31);
  * when sat is not NULL. Never fails on data. */
 void tasr_allocate(const tasr_alloc_params_t *q, int32_t tau_u_q, int32_t tau_w_q,
                    int32_t tau_r_q, uint32_t *sat, tasr_allocation_t *out);
+
+/* The same with the reversal hold (allocation.allocate_step_q): *state is read and
+ * replaced by the next tick's. */
+void tasr_allocate_step(const tasr_alloc_params_t *q, tasr_branch_state_t *state,
+                        int32_t tau_u_q, int32_t tau_w_q, int32_t tau_r_q, uint32_t *sat,
+                        tasr_allocation_t *out);
 
 #endif /* TASR_ALLOCATION_H */

@@ -4,8 +4,7 @@
  * gives the saturated tau; the allocation turns it into four jet thrusts and four ankle
  * angles and returns the ACHIEVED tau = B(gamma) F, which the LESO is updated with
  * (SPEC 7: the tau actually applied); the PWM map gives the 18 compare values. The
- * allocation is the memoryless allocate_q: the Python chain's reversal hold
- * (allocate_step_q) is not ported yet.
+ * allocation is allocate_step_q's, with the reversal hold and its branch state.
  */
 #ifndef TASR_CHAIN_H
 #define TASR_CHAIN_H
@@ -28,6 +27,7 @@ typedef struct {
 
 typedef struct {
     tasr_control_state_t law;
+    tasr_branch_state_t branch;               /* the reversal hold's memory */
     uint32_t counters[TASR_CHAIN_N_COUNTERS]; /* sticky: allocation, then PWM */
     uint32_t allocation_reduced_ticks;        /* ticks in which the allocation reduced tau */
 } tasr_chain_state_t;

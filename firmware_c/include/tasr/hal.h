@@ -1,4 +1,4 @@
-/* The STM32 firmware's hardware abstraction layer: clock, UART, CAN, PWM.
+/* The STM32 firmware's hardware abstraction layer: clock, UART, CAN, PWM, storage.
  *
  * The C form of firmware_py/stm32/hal.py (one small interface per boundary, in the manner
  * of ArduPilot's AP_HAL): the firmware app talks to the world only through these. A board
@@ -40,10 +40,22 @@ typedef struct tasr_hal {
     /* Pop the oldest received frame into *frame; return 0 when the FIFO is empty. */
     int (*can_recv)(void *ctx, tasr_can_frame_t *frame);
 
+    /* Configure the acceptance filters: a frame is received when id & mask equals
+     * filter_id & mask for one (filter_id, mask) pair (bxCAN's filter banks); may be NULL
+     * on a port without hardware filters. */
+    void (*can_set_filters)(void *ctx, const uint32_t *filter_ids, const uint32_t *masks,
+                            size_t n);
+
     /* Stage the pulse width [us] of one channel (0-based); push commits the tick's
      * writes together (preloaded compare registers take effect at the next update). */
     void (*pwm_write)(void *ctx, unsigned channel, uint16_t pulse_us);
     void (*pwm_push)(void *ctx);
+
+    /* Persistent storage (flash EEPROM emulation, backup SRAM): the record stored under
+     * key copied into buf (at most cap bytes), its length, or -1 when there is none;
+     * write replaces it. Both NULL on a board without storage. */
+    int (*nv_read)(void *ctx, const char *key, uint8_t *buf, size_t cap);
+    void (*nv_write)(void *ctx, const char *key, const uint8_t *data, size_t len);
 } tasr_hal_t;
 
 #endif /* TASR_HAL_H */
