@@ -7,7 +7,12 @@ a client of that scheduler: a cluster started with the stock ``dask scheduler`` 
 ``dask worker`` commands, dask-jobqueue, Kubernetes — anything that gives an address. The
 project ships no scheduler of its own. Before the first run every worker is asked for its
 version of the package; a worker without it, or with another version, is refused (its
-numbers would not be this version's).
+numbers would not be this version's); then every worker is warmed (:class:`WarmUp`: the
+run code imported and one short run made, once per worker process, not in its first row).
+
+A local cluster runs with :data:`LOCAL_CONFIG`: Dask's defaults suit an interactive
+cluster, and idle they cost two local workers and their client about 0.1 s of CPU per
+second (measured by benchmarks/bench_campaign.py), taken from the runs on a small machine.
 """
 
 from __future__ import annotations
@@ -18,8 +23,9 @@ import os
 import signal
 import threading
 import warnings
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 
+import dask
 from distributed import Client, LocalCluster, WorkerPlugin
 
 from hil_bridge.errors import CampaignError
@@ -29,6 +35,14 @@ DEFAULT_DASHBOARD = "127.0.0.1:8787"  # a busy port gives way to a free one
 CONNECT_TIMEOUT_S = 30.0  # [s] to reach a scheduler
 WORKER_WAIT_S = 120.0  # [s] for a first worker to join an existing scheduler
 LOCAL_HOST = "127.0.0.1"
+# What a local cluster's processes do between (and during) the runs, at a campaign's pace
+# rather than an interactive session's (Dask's defaults: 10 ms, 20 ms, 0.5 s, 0.1 s).
+LOCAL_CONFIG = {
+    "distributed.worker.profile.enabled": False,  # no stack sampling of the running task
+    "distributed.admin.tick.interval": "1s",  # event-loop stall detection, coarser
+    "distributed.admin.system-monitor.interval": "2s",  # the dashboard's CPU/memory graphs
+    "distributed.worker.memory.monitor-interval": "1s",  # a runaway worker caught within 1 s
+}
 
 
 def default_workers() -> int:
@@ -83,13 +97,29 @@ class IgnoreInterrupt(WorkerPlugin):
             signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+class WarmUp(WorkerPlugin):
+    """Each worker calls ``warm`` once when it starts (a restarted worker too): the run
+    code's imports and first-call caches are paid there, not by the worker's first row."""
+
+    name = "tasr-warm-up"
+
+    def __init__(self, warm: Callable[[], object]) -> None:
+        self.warm = warm  # pickled by reference: a function of the installed package
+
+    def setup(self, worker: object) -> None:
+        """Runs in the worker process as it joins."""
+        self.warm()
+
+
 @contextlib.contextmanager
 def connect(
     scheduler: str = "",
     workers: int | None = None,
     dashboard: str | None = DEFAULT_DASHBOARD,
+    warm: Callable[[], object] | None = None,
 ) -> Iterator[Client]:
-    """A client of ``scheduler``, or of a local cluster of ``workers`` processes."""
+    """A client of ``scheduler``, or of a local cluster of ``workers`` processes; with
+    ``warm``, every worker calls it once before its first task (:class:`WarmUp`)."""
     if scheduler:
         try:
             client = Client(scheduler, timeout=CONNECT_TIMEOUT_S, set_as_default=False)
@@ -103,24 +133,31 @@ def connect(
                     f"no worker joined the scheduler {scheduler} within {WORKER_WAIT_S:g} s"
                 ) from exc
             _check_workers(client)
+            if warm is not None:
+                client.register_plugin(WarmUp(warm))
             yield client
         return
     n = default_workers() if workers is None else workers
     if n < 1:
         raise CampaignError(f"--workers = {n} is not allowed: at least 1")
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # "port 8787 is in use": another port is taken
-        cluster = LocalCluster(
-            n_workers=n,
-            threads_per_worker=1,
-            processes=True,
-            host=LOCAL_HOST,
-            dashboard_address=dashboard,
-            silence_logs=logging.ERROR,
-        )
-    with cluster, Client(cluster, set_as_default=False) as client:
+    with contextlib.ExitStack() as stack:
+        stack.enter_context(dask.config.set(LOCAL_CONFIG))  # the nannies hand it on
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # "port 8787 is in use": another port is taken
+            cluster = LocalCluster(
+                n_workers=n,
+                threads_per_worker=1,
+                processes=True,
+                host=LOCAL_HOST,
+                dashboard_address=dashboard,
+                silence_logs=logging.ERROR,
+            )
+        stack.enter_context(cluster)
+        client = stack.enter_context(Client(cluster, set_as_default=False))
         client.register_plugin(IgnoreInterrupt())
         _check_workers(client)
+        if warm is not None:
+            client.register_plugin(WarmUp(warm))
         yield client
 
 

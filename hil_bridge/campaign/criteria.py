@@ -23,7 +23,7 @@ import types
 import typing
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Any, Union
+from typing import Any, ClassVar, Union
 
 from hil_bridge.config import PARAMS_BY_KEY
 from hil_bridge.errors import ScenarioError
@@ -102,6 +102,7 @@ class Criterion:
     text: str
     tree: Node
     keys: tuple[str, ...]
+    judges_errors: ClassVar[bool] = False  # a run that raised has no summary: unknown
 
     def evaluate(self, row: Mapping[str, Any]) -> Verdict:
         """True, False, or None when a key it needs is missing or null in ``row``."""

@@ -9,20 +9,25 @@ see :mod:`hil_bridge.assembly`), so a design repeats exactly.
 
 Each row's config is the base scenario, then ``[set]``, then the row's axis values, with
 ``output.mcap`` and ``output.figures`` on: a campaign's run writes no files, and
-``tasr-fil campaign rerun`` of the same config records and draws it.
+``tasr-fil campaign rerun`` of the same config records and draws it. A catalogue axis's
+values (an entry's name and its start) become the entry's fault table and rig
+(:func:`.fault_axis.config_values`); its replay faults replay the baseline recordings
+handed to :func:`build` (:func:`baseline_config` is the run that records them).
 """
 
 from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from hil_bridge import config
-from hil_bridge.campaign import rows
+from hil_bridge.campaign import fault_axis, rows
 from hil_bridge.campaign.spec import MAX_ROWS, Axis, CampaignSpec
 from hil_bridge.config import Config, ParamValue
 from hil_bridge.errors import ScenarioError
@@ -111,6 +116,13 @@ def _base(spec: CampaignSpec) -> Config:
     return _with(base, {**spec.settings, **OUTPUTS_ON}, f"{spec.source}: [set]")
 
 
+def baseline_config(spec: CampaignSpec) -> Config:
+    """The fault-free base run whose recordings a catalogue axis's replay faults replay."""
+    base = _base(spec)
+    where = f"{spec.source}: the baseline"
+    return _with(base, {"fault": [], "output.figures": False}, where)
+
+
 def _with(cfg: Config, values: dict[str, Any], where: str) -> Config:
     """``cfg`` with ``values`` set and the cross-key rules checked; refusals name ``where``."""
     try:
@@ -134,8 +146,16 @@ def _with(cfg: Config, values: dict[str, Any], where: str) -> Config:
     return out
 
 
-def build(spec: CampaignSpec, max_runs: int | None = None) -> Design:
-    """Every row's config, checked; only the first ``max_runs`` rows when given."""
+def build(
+    spec: CampaignSpec,
+    max_runs: int | None = None,
+    recordings: Mapping[str, Path] | None = None,
+) -> Design:
+    """Every row's config, checked; only the first ``max_runs`` rows when given.
+
+    ``recordings`` (``tlog``, ``log``: the baseline's files) are what a catalogue axis's
+    replay faults replay; a design that needs them refuses to build without them.
+    """
     total = size(spec)
     if total > MAX_ROWS:
         raise ScenarioError(
@@ -145,6 +165,7 @@ def build(spec: CampaignSpec, max_runs: int | None = None) -> Design:
     grid = _grid([a for a in spec.axes if not a.sampled])
     samples = _samples(spec, [a for a in spec.axes if a.sampled])
     order = spec.axis_keys()
+    catalogue = spec.catalogue_axis() is not None
     out: list[DesignRow] = []
     seen: set[str] = set()
     duplicates = 0
@@ -154,7 +175,9 @@ def build(spec: CampaignSpec, max_runs: int | None = None) -> Design:
             break
         values = {k: {**g, **smp}[k] for k in order}
         shown = ", ".join(f"{k} = {v!r}" for k, v in values.items())
-        cfg = _with(base, values, f"{spec.source}: row {index} ({shown})") if values else base
+        where = f"{spec.source}: row {index} ({shown})"
+        applied = fault_axis.config_values(values, recordings, where) if catalogue else values
+        cfg = _with(base, applied, where) if applied else base
         text = rows.config_json(cfg)
         digest = rows.config_hash(text)
         if digest in seen:

@@ -58,11 +58,20 @@ def row_dir(out: Path, index: int) -> Path:
     return out / RUNS_DIR / f"row-{index:06d}"
 
 
-def evaluate(design: Design, summary: Mapping[str, Any]) -> dict[str, Any]:
-    """``passed`` and ``pass.<name>`` of one flattened summary (None: unknown)."""
-    verdicts = {c.name: c.evaluate(summary) for c in design.spec.criteria}
+def evaluate(design: Design, row: Mapping[str, Any]) -> dict[str, Any]:
+    """``passed`` and ``pass.<name>`` of one table row (None: unknown).
+
+    A run that raised has no summary: its criteria are unknown and it did not pass, unless
+    every criterion judges such a run (the catalogue axis's ``as_documented``: the crash
+    rehearsal's documented reaction is the stop) and holds.
+    """
+    ok = row.get("status") == "ok"
+    verdicts = {
+        c.name: c.evaluate(row) if ok or c.judges_errors else None for c in design.spec.criteria
+    }
     cols: dict[str, Any] = {f"{rows.PASS_PREFIX}{n}": v for n, v in verdicts.items()}
-    cols["passed"] = all(v is True for v in verdicts.values())
+    every = all(v is True for v in verdicts.values())
+    cols["passed"] = every if ok else (True if every and verdicts else None)
     return cols
 
 
@@ -81,11 +90,7 @@ def make_row(
         "wall_s": result.get("wall_s"),
     }
     row.update({f"{rows.AXIS_PREFIX}{k}": rows.cell(v) for k, v in r.values.items()})
-    if result["status"] == "ok":
-        row.update(evaluate(design, summary))
-    else:
-        row["passed"] = None
-        row.update({f"{rows.PASS_PREFIX}{c.name}": None for c in design.spec.criteria})
+    row.update(evaluate(design, {**row, **summary}))
     row["config_json"] = r.config_json
     row["summary_json"] = text
     row.update(summary)
@@ -158,7 +163,7 @@ class _Session:
         self.results.append(row)
         self.outcome.ran += 1
         self.bar.row(row)
-        if row["status"] == "error":
+        if outcome(row) == "error":  # not the crash rehearsal that stopped as documented
             self.bar.note(f"row {r.index}: {row['error']}")
         want_rec, want_fig = self.design.spec.keep.wanted(row["passed"])
         if (

@@ -58,8 +58,14 @@ class ProgressBar:
 
 
 def outcome(row: Mapping[str, Any]) -> str:
-    """passed, failed (a criterion false or unknown), error (the run raised) or lost."""
+    """passed, failed (a criterion false or unknown), error (the run raised) or lost.
+
+    A run that raised passes only where its criteria judge such a run and hold (a catalogue
+    axis's crash rehearsal, whose documented reaction is the stop).
+    """
     status = row.get("status")
-    if status in ("error", "lost"):
-        return str(status)
-    return "passed" if row.get("passed") is True else "failed"
+    if status == "lost":
+        return "lost"
+    if row.get("passed") is True:
+        return "passed"
+    return "error" if status == "error" else "failed"

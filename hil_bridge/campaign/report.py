@@ -1,11 +1,12 @@
 """The campaign report: report.md and its figures, from the results table alone.
 
 Sections: the counts and each criterion's; the ``[[expect]]`` claims with their verdicts;
-pass/fail heat maps over each pair of axes (the seed axis is replication, not a
-dimension: it is pooled); for a ``controller`` axis, the controllers side by side along
-every numeric axis; the distributions of the ``[report] metrics``; the worst runs with the
-command that reruns each; the errors. A sampled numeric axis is cut into equal bins.
-matplotlib is imported only here.
+for a catalogue axis, the faults × start time table (how many runs of each entry reacted
+as documented, and what the others did); pass/fail heat maps over each pair of axes (the
+seed axis is replication, not a dimension: it is pooled); for a ``controller`` axis, the
+controllers side by side along every numeric axis; the distributions of the ``[report]
+metrics``; the worst runs with the command that reruns each; the errors. A sampled numeric
+axis is cut into equal bins. matplotlib is imported only here.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from collections import Counter, defaultdict
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import matplotlib
 import numpy as np
@@ -24,6 +25,7 @@ matplotlib.use("Agg")  # files only, no display
 import matplotlib.pyplot as plt
 from matplotlib.figure import Figure
 
+from hil_bridge.campaign import fault_axis
 from hil_bridge.campaign import rows as rowcols
 from hil_bridge.campaign.progress import outcome
 from hil_bridge.campaign.spec import SEED_KEY, Axis, CampaignSpec, Expectation
@@ -34,6 +36,8 @@ WORST = 10  # runs listed as the worst
 MAX_ERRORS = 10  # distinct error messages listed
 CONTROLLER_KEY = "controller"
 MAX_LABEL = 24  # [characters] a longer axis value is shown as #n, with a legend
+MAX_COLUMNS = 12  # levels: an axis with more goes down a heat map, not across
+CELL_IN = (0.9, 0.6, 0.3)  # [in] a heat map's column, row, and row of a long axis
 Row = Mapping[str, Any]
 
 
@@ -123,7 +127,11 @@ def _slug(text: str) -> str:
 
 
 def heat_map(rows: Sequence[Row], a: Levels, b: Levels, path: Path) -> Path:
-    """The share of runs that passed, over the levels of two axes (the others pooled)."""
+    """The share of runs that passed, over the levels of two axes (the others pooled); an
+    axis of many levels (a catalogue axis) goes down the figure."""
+    long_axis = len(a.labels) > MAX_COLUMNS and len(a.labels) > len(b.labels)
+    if long_axis:
+        a, b = b, a  # down the figure, read from the top as a table is
     passed = np.zeros((len(b.labels), len(a.labels)))
     total = np.zeros_like(passed)
     for r in rows:
@@ -133,8 +141,10 @@ def heat_map(rows: Sequence[Row], a: Levels, b: Levels, path: Path) -> Path:
         total[i, j] += 1
         passed[i, j] += outcome(r) == "passed"
     share = np.divide(passed, total, out=np.full_like(passed, np.nan), where=total > 0)
-    fig, ax = plt.subplots(figsize=(1.2 + 0.9 * len(a.labels), 1.2 + 0.6 * len(b.labels)))
-    image = ax.imshow(share, cmap="RdYlGn", vmin=0.0, vmax=1.0, aspect="auto", origin="lower")
+    row_in = CELL_IN[2] if len(b.labels) > MAX_COLUMNS else CELL_IN[1]
+    fig, ax = plt.subplots(figsize=(2.4 + CELL_IN[0] * len(a.labels), 1.2 + row_in * len(b.labels)))
+    origin: Literal["upper", "lower"] = "upper" if long_axis else "lower"
+    image = ax.imshow(share, cmap="RdYlGn", vmin=0.0, vmax=1.0, aspect="auto", origin=origin)
     for i in range(len(b.labels)):
         for j in range(len(a.labels)):
             if total[i, j]:
@@ -316,8 +326,10 @@ def _criteria_section(spec: CampaignSpec, rows: Sequence[Row]) -> list[str]:
     body = []
     for c in spec.criteria:
         col = f"{rowcols.PASS_PREFIX}{c.name}"
-        n = Counter(r.get(col) for r in rows if r.get("status") == "ok")
-        body.append([c.name, f"`{c.text}`", str(n[True]), str(n[False]), str(n[None])])
+        judged = ("ok", "error") if c.judges_errors else ("ok",)
+        n = Counter(r.get(col) for r in rows if r.get("status") in judged)
+        text = c.text if c.judges_errors else f"`{c.text}`"
+        body.append([c.name, text, str(n[True]), str(n[False]), str(n[None])])
     header = ("criterion", "expression", "pass", "fail", "unknown")
     return ["## Criteria", "", *_table(header, body), ""]
 
@@ -333,6 +345,51 @@ def _claims_section(spec: CampaignSpec, rows: Sequence[Row]) -> list[str]:
         md.append(f"- {e.claim}: {word} — {e.metric} along {e.along}{where}: {v.detail}.")
         md.append("  Medians: " + ", ".join(f"{lab}: {m:.4g}" for lab, m in v.medians) + ".")
     return [*md, ""]
+
+
+def _faults_section(spec: CampaignSpec, rows: Sequence[Row]) -> list[str]:
+    """The faults × start time table of a catalogue axis: runs as documented per cell."""
+    axis = spec.catalogue_axis()
+    starts = next((a for a in spec.axes if a.keys == (fault_axis.START_KEY,)), None)
+    if axis is None or starts is None:
+        return []
+    col = f"{rowcols.PASS_PREFIX}{fault_axis.CRITERION}"
+    cells: dict[tuple[str, float], list[Row]] = defaultdict(list)
+    for r in rows:
+        key = (str(_axis_value(r, fault_axis.FAULT_KEY)), _axis_value(r, fault_axis.START_KEY))
+        cells[key].append(r)
+    times = [float(p[0]) for p in starts.points]  # type: ignore[arg-type]
+    body, good, entries_good, misses = [], 0, 0, []
+    for (name,) in axis.points:
+        line = [f"`{name}`", fault_axis.documented(str(name))]
+        all_good = True
+        for t in times:
+            runs = cells.get((str(name), t), [])
+            ok = [r for r in runs if r.get(col) is True]
+            good += len(ok)
+            all_good = all_good and bool(runs) and len(ok) == len(runs)
+            text = f"{len(ok)}/{len(runs)}" if runs else "—"
+            if runs and len(ok) < len(runs):
+                text = f"**{text}**"
+                seen = sorted({fault_axis.observed(r) for r in runs if r.get(col) is not True})
+                misses.append(f"- `{name}` at {t:g} s: " + "; ".join(seen))
+            line.append(text)
+        entries_good += all_good
+        body.append(line)
+    header = ("fault", "documented", *(f"start {t:g} s" for t in times))
+    md = [
+        "## Faults × start time",
+        "",
+        f"Runs that reacted as the catalogue documents (the rule of `tasr-fil faults`), per "
+        f"entry and start, over the other axes: {good} of {len(rows)} runs; "
+        f"{entries_good} of {len(axis.points)} entries as documented in every run.",
+        "",
+        *_table(header, body),
+        "",
+    ]
+    if misses:
+        md += ["What the firmware did where it did not react as documented:", "", *misses, ""]
+    return md
 
 
 def _pass_section(
@@ -428,6 +485,7 @@ def write(spec: CampaignSpec, rows: Sequence[Row], out: Path, rerun_dir: str) ->
         ]
     md += _criteria_section(spec, rows)
     md += _claims_section(spec, rows)
+    md += _faults_section(spec, rows)
     dims = _dimensions(spec)
     pass_md, figs = _pass_section(dims, rows, out)
     ctl_md, ctl_figs = _controllers_section(spec, dims, rows, out)

@@ -7,7 +7,10 @@ A campaign is a TOML file (docs/campaigns.md) with these tables::
     [set]        scenario keys given the same value in every run
     [[axis]]     one varied key (or linked keys varied together) and its values:
                  grid — values = [...], linspace = [lo, hi, n], range = [start, stop(, step)];
-                 sampled — uniform = [lo, hi], integers = [lo, hi], choice = [...]
+                 sampled — uniform = [lo, hi], integers = [lo, hi], choice = [...];
+                 the fault catalogue — key = "fault", catalogue = GLOB, start_s = [...]
+                 (:mod:`.fault_axis`: two axes, fault and fault.start_s, and the criterion
+                 as_documented)
     [sampling]   method ("random" or "latin-hypercube"), count, seed: how the sampled axes
                  are drawn (their design is crossed with the grid)
     [criteria]   name = "expression over summary keys" (:mod:`.criteria`)
@@ -33,14 +36,14 @@ from pathlib import Path
 from typing import Any
 
 from hil_bridge import config
-from hil_bridge.campaign import criteria
+from hil_bridge.campaign import criteria, fault_axis
 from hil_bridge.config import PARAMS_BY_KEY, ParamValue
 from hil_bridge.config.loader import NAME_RE
 from hil_bridge.errors import ScenarioError
 
 TABLES = ("campaign", "set", "axis", "sampling", "criteria", "keep", "report", "expect")
 CAMPAIGN_KEYS = ("name", "description", "base", "scheduler")
-GRID_KINDS = ("values", "linspace", "range")
+GRID_KINDS = ("values", "linspace", "range")  # and fault_axis.KIND, the catalogue
 SAMPLED_KINDS = ("uniform", "integers", "choice")
 SAMPLING_METHODS = ("random", "latin-hypercube")
 KEEP_WHEN = ("none", "failed", "all")
@@ -56,12 +59,17 @@ CRITERION_NAME_RE = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,63}")
 PACKAGE_DIR = "campaigns"  # the built-in campaigns, in the hil_bridge package
 
 
+AnyCriterion = criteria.Criterion | fault_axis.Reaction
+
+
 @dataclass(frozen=True, slots=True)
 class Axis:
     """One varied key, or several linked keys varied together.
 
     ``points`` are the values of a grid axis (or the options of ``choice``), each a tuple
-    with one value per key; ``low``/``high`` bound ``uniform`` and ``integers``.
+    with one value per key; ``low``/``high`` bound ``uniform`` and ``integers``. A catalogue
+    axis (kind ``catalogue``) has the entries' names as its points; its start times are the
+    next axis, ``fault.start_s``.
     """
 
     keys: tuple[str, ...]
@@ -152,7 +160,7 @@ class CampaignSpec:
     settings: dict[str, ParamValue]
     axes: tuple[Axis, ...]
     sampling: Sampling | None
-    criteria: tuple[criteria.Criterion, ...]
+    criteria: tuple[AnyCriterion, ...]
     keep: Keep
     metrics: tuple[str, ...]
     expectations: tuple[Expectation, ...]
@@ -160,6 +168,17 @@ class CampaignSpec:
     def axis_keys(self) -> list[str]:
         """Every varied key, in the axes' order."""
         return [k for a in self.axes for k in a.keys]
+
+    def catalogue_axis(self) -> Axis | None:
+        """The catalogue axis (``fault`` from the catalogue), if the campaign has one."""
+        return next((a for a in self.axes if a.kind == fault_axis.KIND), None)
+
+    def recordings_needed(self) -> set[str]:
+        """The baseline recordings its replay faults need (``tlog``, ``log``)."""
+        axis = self.catalogue_axis()
+        if axis is None:
+            return set()
+        return fault_axis.recordings_needed(tuple(str(p[0]) for p in axis.points))
 
     def base_scenario(self) -> str:
         """What :func:`hil_bridge.config.load` is given for the base scenario."""
@@ -231,7 +250,7 @@ def parse(text: str, source: str, base_dir: Path | None, default_name: str) -> C
     settings = _settings(_table(table, "set", source), source)
     axes = _axes(table.get("axis", []), settings, source)
     sampling = _sampling(table.get("sampling"), axes, source)
-    crits = _criteria(_table(table, "criteria", source), source)
+    crits = _criteria(_table(table, "criteria", source), axes, source)
     keep = _keep(_table(table, "keep", source), source)
     report = _table(table, "report", source)
     _only(report, ("metrics",), "report.", source)
@@ -372,12 +391,33 @@ def _grid_points(
     return points
 
 
-def _axis(n: int, axis: object, where: str) -> Axis:
+def _catalogue_axis(axis: Mapping[str, Any], at: str) -> tuple[Axis, ...]:
+    """``key = "fault"``, ``catalogue = GLOB``, ``start_s = [...]``: the entries, the starts."""
+    _only(axis, fault_axis.TABLE_KEYS, "axis.", at)
+    if axis.get("key") != fault_axis.FAULT_KEY:
+        raise ScenarioError(
+            "axis.key", axis.get("key"), f"{fault_axis.FAULT_KEY!r} with catalogue = ...", at
+        )
+    if "start_s" not in axis:
+        raise ScenarioError(
+            "axis.start_s", "(missing)", "the fault's start times [s], e.g. [10.0, 25.0]", at
+        )
+    names = fault_axis.entry_names(axis[fault_axis.KIND], at)
+    starts = fault_axis.start_times(axis["start_s"], at)
+    return (
+        Axis((fault_axis.FAULT_KEY,), fault_axis.KIND, tuple((n,) for n in names)),
+        Axis((fault_axis.START_KEY,), "values", tuple((t,) for t in starts)),
+    )
+
+
+def _axis(n: int, axis: object, where: str) -> tuple[Axis, ...]:
     at = f"{where}: axis {n + 1}"
     if not isinstance(axis, dict):
         raise ScenarioError("axis", axis, "[[axis]] tables with key = ... and values", at)
+    if fault_axis.KIND in axis:
+        return _catalogue_axis(axis, at)
     kinds = [k for k in (*GRID_KINDS, *SAMPLED_KINDS) if k in axis]
-    _only(axis, ("key", *GRID_KINDS, *SAMPLED_KINDS), "axis.", at)
+    _only(axis, ("key", *GRID_KINDS, *SAMPLED_KINDS, fault_axis.KIND), "axis.", at)
     raw_keys = axis.get("key")
     keys = tuple(raw_keys) if isinstance(raw_keys, list) else (raw_keys,)
     if not keys or not all(isinstance(k, str) for k in keys) or len(set(keys)) != len(keys):
@@ -413,7 +453,7 @@ def _axis(n: int, axis: object, where: str) -> Axis:
             raise ScenarioError(kind, axis[kind], "[lo, hi] with lo < hi", at)
         for bound in (lo, hi):
             config.validate_value(keys[0], bound, at)
-        return Axis(keys, kind, (), float(lo), float(hi))
+        return (Axis(keys, kind, (), float(lo), float(hi)),)
     points: list[tuple[ParamValue, ...]] = []
     for value in _grid_points(axis, kind, keys, at):
         if len(keys) > 1 and (not isinstance(value, list) or len(value) != len(keys)):
@@ -423,13 +463,15 @@ def _axis(n: int, axis: object, where: str) -> Axis:
         if point in points:
             raise ScenarioError(kind, value, "distinct values (this one is repeated)", at)
         points.append(point)
-    return Axis(keys, kind, tuple(points))
+    return (Axis(keys, kind, tuple(points)),)
 
 
 def _axes(raw: object, settings: Mapping[str, Any], where: str) -> tuple[Axis, ...]:
     if not isinstance(raw, list):
         raise ScenarioError("axis", raw, "[[axis]] tables (an array of tables)", where)
-    axes = tuple(_axis(n, a, where) for n, a in enumerate(raw))
+    axes = tuple(axis for n, a in enumerate(raw) for axis in _axis(n, a, where))
+    if sum(a.kind == fault_axis.KIND for a in axes) > 1:
+        raise ScenarioError("axis.catalogue", "(twice)", "one catalogue axis", where)
     seen: set[str] = set()
     for a in axes:
         for key in a.keys:
@@ -477,14 +519,23 @@ def _sampling(raw: object, axes: tuple[Axis, ...], where: str) -> Sampling | Non
     return Sampling(method, count, seed)
 
 
-def _criteria(table: Mapping[str, Any], where: str) -> tuple[criteria.Criterion, ...]:
-    out = []
+def _criteria(
+    table: Mapping[str, Any], axes: tuple[Axis, ...], where: str
+) -> tuple[AnyCriterion, ...]:
+    out: list[AnyCriterion] = []
+    catalogue = any(a.kind == fault_axis.KIND for a in axes)
     for name, text in table.items():
         if not CRITERION_NAME_RE.fullmatch(name):
             raise ScenarioError(
                 f"criteria.{name}", text, "a name of letters, digits and '_' (a column name)", where
             )
+        if catalogue and name == fault_axis.CRITERION:
+            raise ScenarioError(
+                f"criteria.{name}", text, "another name: the catalogue axis brings this one", where
+            )
         out.append(criteria.parse(name, text, where))
+    if catalogue:
+        out.append(fault_axis.Reaction())
     return tuple(out)
 
 

@@ -4,7 +4,9 @@
 batch of finished rows, written to a hidden temporary name and renamed into place, so a
 file is either whole or absent: a campaign stopped at any point keeps every row that was
 flushed (a batch is flushed at most :data:`FLUSH_INTERVAL_S` after its first row, and on
-every stop). When a campaign completes, its parts are merged into one file, which
+every stop; a part costs about 10 ms of the client's CPU whatever its size, so rows are
+batched). When a campaign completes, its parts are merged into one file (from the rows in
+memory, reading back only the parts of earlier sessions), which
 ``pyarrow.parquet.read_table(DIR / "results.parquet")``, pandas or polars read as is; while
 it has several parts, :func:`read_arrow` unifies their columns.
 
@@ -33,7 +35,7 @@ from hil_bridge.errors import CampaignError
 RESULTS = "results.parquet"
 LOCK = ".campaign.lock"
 PART_RE = re.compile(r"part-(\d{6,})\.parquet")
-FLUSH_INTERVAL_S = 0.5  # [s] a finished row waits at most this long to be written
+FLUSH_INTERVAL_S = 2.0  # [s] a finished row waits at most this long to be written
 FLUSH_ROWS = 500  # rows: a batch this large is written at once
 COMPRESSION = "zstd"
 
@@ -83,14 +85,20 @@ def _parts(path: Path) -> list[Path]:
 def read(out: Path) -> list[dict[str, Any]]:
     """Every row of the table in ``out`` (one per config hash, in row order; every row with
     every column, null where its part lacks it); [] when there is none."""
-    rows: list[dict[str, Any]] = []
-    for part in _parts(out / RESULTS):
-        try:
-            rows.extend(pq.read_table(part).to_pylist())
-        except (OSError, pa.ArrowInvalid) as exc:
-            raise CampaignError(f"{part}: not a readable Parquet file ({exc})") from exc
+    rows = [r for part in _parts(out / RESULTS) for r in _read_part(part)]
+    return _same_columns(dedupe(rows))
+
+
+def _read_part(part: Path) -> list[dict[str, Any]]:
+    try:
+        return pq.read_table(part).to_pylist()  # type: ignore[no-any-return]
+    except (OSError, pa.ArrowInvalid) as exc:
+        raise CampaignError(f"{part}: not a readable Parquet file ({exc})") from exc
+
+
+def _same_columns(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     names = list(dict.fromkeys(k for r in rows for k in r))
-    return [{n: r.get(n) for n in names} for r in dedupe(rows)]
+    return [{n: r.get(n) for n in names} for r in rows]
 
 
 def read_arrow(out: Path) -> pa.Table:
@@ -155,7 +163,10 @@ class ResultsTable:
             self.path.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise CampaignError(f"cannot create {self.path}: {exc.strerror or exc}") from exc
-        self._next = 1 + max((_seq(p) for p in _parts(self.path)), default=0)
+        earlier = _parts(self.path)
+        self._next = 1 + max((_seq(p) for p in earlier), default=0)
+        self._earlier = {p.name for p in earlier}  # parts of earlier sessions
+        self._mine: dict[str, list[dict[str, Any]]] = {}  # part name → the rows written in it
         self._buffer: list[dict[str, Any]] = []
         self._first_buffered = 0.0
         self.written = 0  # rows written by this process
@@ -186,7 +197,8 @@ class ResultsTable:
         """Write every buffered row now, as one new part."""
         if not self._buffer:
             return
-        self._write(self._buffer)
+        part = self._write(self._buffer)
+        self._mine[part.name] = self._buffer
         self.written += len(self._buffer)
         self._buffer = []
 
@@ -199,12 +211,23 @@ class ResultsTable:
         return self.path / name
 
     def compact(self) -> None:
-        """Merge every part into one (the old parts removed after the merged one is in place)."""
+        """Merge every part into one (the old parts removed after the merged one is in place).
+
+        The rows this table wrote are merged from memory; only the parts of earlier sessions
+        are read back (all of them, should a part have appeared that neither wrote).
+        """
         self.flush()
         parts = _parts(self.path)
         if len(parts) < 2:
             return
-        merged = read(self.path.parent)
-        self._write(merged)
+        rows: list[dict[str, Any]] = []
+        if all(p.name in self._earlier or p.name in self._mine for p in parts):
+            for p in parts:
+                rows.extend(self._mine[p.name] if p.name in self._mine else _read_part(p))
+            merged = _same_columns(dedupe(rows))
+        else:
+            merged = read(self.path.parent)
+        part = self._write(merged)
         for p in parts:
             p.unlink(missing_ok=True)
+        self._earlier, self._mine = set(), {part.name: merged}

@@ -11,16 +11,19 @@
 The first form runs the campaign (docs/campaigns.md) into ``DIR``: ``results.parquet``
 (one row per run, written as the runs finish; the rows already there are skipped by config
 hash unless ``--fresh``), ``report.md`` and its figures, ``runs/row-N/`` where ``[keep]``
-asks, and ``campaign.toml`` (the file it ran). ``rerun`` runs one row again with its
-recording and figures, as ``tasr-fil run`` does, and checks that its summary.json is the
-row's byte for byte (exit 1 if not). ``report`` draws the report again from the table.
-Exit 0 when the campaign completed (``--check``: 1 if a run did not pass), 2 for bad input
-or a cluster that cannot be used, 130 on Ctrl-C (every finished row kept).
+asks, ``campaign.toml`` (the file it ran) and, for a catalogue axis with replay faults,
+``baseline/`` (the fault-free base run they replay, recorded before the first row).
+``rerun`` runs one row again with its recording and figures, as ``tasr-fil run`` does, and
+checks that its summary.json is the row's byte for byte (exit 1 if not). ``report`` draws
+the report again from the table. Exit 0 when the campaign completed (``--check``: 1 if a
+run did not pass), 2 for bad input or a cluster that cannot be used, 130 on Ctrl-C (every
+finished row kept).
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import sys
 import time
@@ -28,7 +31,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from hil_bridge import outputs
-from hil_bridge.campaign import design, rows, spec, table
+from hil_bridge.campaign import design, fault_axis, rows, spec, table
 from hil_bridge.commands._args import RUNS_DIR
 from hil_bridge.errors import CampaignError, ScenarioError
 
@@ -125,10 +128,13 @@ def _campaign(args: argparse.Namespace) -> int:
     _positive(args.workers, "--workers")
     scheduler = args.scheduler if args.scheduler is not None else s.scheduler
     spec.check_scheduler(scheduler, "--scheduler")
-    d = design.build(s, args.max_runs)
     out: Path = args.out if args.out is not None else RUNS_DIR / s.name
+    # a design that replays the baseline is checked once the baseline is in DIR
+    d = None if s.recordings_needed() else design.build(s, args.max_runs)
     outputs.prepare_dir(out)
     with table.locked(out):
+        if d is None:
+            d = design.build(s, args.max_runs, _baseline(s, out, args.fresh))
         _write_spec(s, d, out)
         print(_header(d, out))
         wanted = cluster.DEFAULT_DASHBOARD if args.dashboard is None else args.dashboard
@@ -177,8 +183,10 @@ def _on_cluster(
     dashboard: str | None,
 ) -> engine.Outcome:
     from hil_bridge.campaign import cluster, engine  # noqa: PLC0415
+    from hil_bridge.commands import campaign_task  # noqa: PLC0415  # runs the modes
 
-    with cluster.connect(scheduler, args.workers, dashboard) as client:
+    warm = functools.partial(campaign_task.warm, d.base.mode)
+    with cluster.connect(scheduler, args.workers, dashboard, warm) as client:
         n_workers = len(client.scheduler_info()["workers"])
         where = f"scheduler {scheduler}" if scheduler else "a local cluster"
         print(f"cluster: {where}, {n_workers} worker processes")
@@ -186,8 +194,6 @@ def _on_cluster(
         if link and (scheduler or dashboard is not None):
             print(f"dashboard: {link}")
         sys.stdout.flush()
-        from hil_bridge.commands import campaign_task  # noqa: PLC0415  # runs the modes
-
         return engine.run(
             d,
             client,
@@ -198,6 +204,31 @@ def _on_cluster(
             progress=not args.quiet,
             rows_to_run=pending,
         )
+
+
+def _baseline(s: spec.CampaignSpec, out: Path, fresh: bool) -> dict[str, Path]:
+    """The baseline recordings in ``out`` (recorded now when missing, or with ``--fresh``):
+    the fault-free base run, whose frames the catalogue axis's replay faults replay."""
+    paths = fault_axis.baseline_paths(out)
+    needed = {what: paths[what] for what in s.recordings_needed()}
+    if not fresh and all(p.is_file() for p in needed.values()):
+        return needed
+    from hil_bridge.commands import campaign_task  # noqa: PLC0415  # runs the modes
+
+    folder = next(iter(needed.values())).parent
+    t0 = time.perf_counter()
+    files = campaign_task.record_row(design.baseline_config(s), recording=True, figures=False)
+    folder.mkdir(parents=True, exist_ok=True)
+    for name, data in files.items():
+        (folder / name).write_bytes(data)
+    missing = [str(p) for p in needed.values() if not p.is_file()]
+    if missing:
+        raise CampaignError(f"the baseline run wrote no {', '.join(missing)}")
+    print(
+        f"baseline: the fault-free base run recorded in {folder}/ in "
+        f"{time.perf_counter() - t0:.1f} s (the replay faults replay it)"
+    )
+    return needed
 
 
 def _header(d: design.Design, out: Path) -> str:

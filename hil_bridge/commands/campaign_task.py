@@ -7,7 +7,8 @@ the modes (:mod:`hil_bridge.modes`); the engine (:mod:`hil_bridge.campaign`) kno
 :func:`run_row` runs a config as ``tasr-fil run`` does, writing no files, and returns
 summary.json's exact text; :func:`record_row` runs it again into a temporary folder with
 the outputs ``tasr-fil run`` writes and returns the files asked for, as bytes (a worker on
-another machine shares no folder with the client).
+another machine shares no folder with the client). :func:`warm` is what each worker does
+once as it joins (:class:`hil_bridge.campaign.cluster.WarmUp`).
 """
 
 from __future__ import annotations
@@ -24,6 +25,8 @@ from hil_bridge.config import Config
 from hil_bridge.errors import CampaignError
 from hil_bridge.summary import RunResult
 
+WARM_SCENARIO = "spiral"
+WARM_S = 0.2  # [s] simulated: a run that passes every first-call path and costs little
 RECORDING_FILES = ("run.mcap", "run.tlog", "run.log", "timeseries.npz", "timeseries.csv")
 ALWAYS_KEPT = ("summary.json", "run_info.json")
 FIGURE_PREFIX = "fig_"
@@ -67,6 +70,16 @@ def run_config(cfg: Config, out: Path | None) -> RunResult:
     result = run_command.MODES[cfg.mode](cfg, None, out).run
     outputs.write_run(result, out)
     return result
+
+
+def warm(mode: str = "lockstep") -> None:
+    """Import the run code of ``mode`` and make one short fault-free run, so that the
+    imports and first-call caches (the CAN database, the firmware's tables) are paid once
+    per worker process and not by its first row."""
+    from hil_bridge import config  # noqa: PLC0415
+
+    values = {"duration_s": WARM_S, "mode": mode, "output.figures": False}
+    run_config(config.replace_values(config.load(WARM_SCENARIO), **values), None)
 
 
 def run_row(cfg: Config) -> dict[str, Any]:

@@ -165,6 +165,7 @@ def run_job(job: MatrixJob) -> MatrixRow:
         RECOVERED_FACTOR,
         RECOVERED_FLOOR_M,
         MatrixRow,
+        as_documented,
     )
     from hil_bridge.modes import lockstep  # noqa: PLC0415
 
@@ -175,7 +176,7 @@ def run_job(job: MatrixJob) -> MatrixRow:
     try:
         res = lockstep.run(job.cfg)
     except RunAborted as exc:  # the emulator's own crash rehearsal stops the run on purpose
-        row.as_expected = entry.injector == "node_injectors.RunAbort"
+        row.as_expected = as_documented(entry, None, aborted=True)
         row.state_after = "(stopped)"
         row.error = "" if row.as_expected else str(exc)
         return row
@@ -185,7 +186,7 @@ def run_job(job: MatrixJob) -> MatrixRow:
     rec = next(r for r in res.run.summary.faults if r.origin.startswith("fault["))
     row.detected, row.detected_by = rec.detected, rec.detected_by
     row.detect_latency_s, row.state_after = rec.detect_latency_s, rec.state_after
-    row.as_expected = rec.as_expected
+    row.as_expected = as_documented(entry, rec.as_expected, aborted=False)
     row.final_state = res.rig.app.state.name
     t = res.run.series.col("t_s")
     err = _position_error(res.run)

@@ -7,7 +7,9 @@ job (:func:`hil_bridge.commands.faults.run_job`, which uses the lockstep mode) g
 :class:`MatrixRow`; :func:`write` writes matrix.json, matrix.md and matrix.png.
 
 ``map_runs`` is the one place that decides where runs execute: a process pool with the
-spawn start method, one worker per core, today; the campaign engine can take its place.
+spawn start method, one worker per core. The campaigns' catalogue axis
+(:mod:`hil_bridge.campaign.fault_axis`) injects an entry with :func:`fault_values` and
+judges its run with :func:`as_documented`, so a campaign and the matrix agree.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ import fnmatch
 import json
 import multiprocessing as mp
 import os
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypeVar
@@ -35,6 +37,7 @@ R = TypeVar("R")
 RECOVERED_FLOOR_M = 0.05  # [m] a final error this small is tracking, whatever the baseline's
 RECOVERED_FACTOR = 2.0  # a final error within this multiple of the baseline's is recovered
 FINAL_WINDOW_S = 1.0  # [s] the end of the run judged for recovery
+RUN_ABORT = "node_injectors.RunAbort"  # the injector of the emulator's own crash rehearsal
 
 
 @dataclass(frozen=True, slots=True)
@@ -69,17 +72,47 @@ class MatrixRow:
     error: str = ""  # the run failed: what it raised
 
 
-def select(pattern: str | None) -> list[Entry]:
-    """The entries whose ``target:kind`` matches the glob ``pattern`` (None: all)."""
+def select(pattern: str | None, key: str = "--only", where: str = "") -> list[Entry]:
+    """The entries whose ``target:kind`` matches the glob ``pattern`` (None: all); a refusal
+    names ``key`` (and ``where``)."""
     if pattern is None:
         return list(CATALOGUE)
     chosen = [e for e in CATALOGUE if fnmatch.fnmatchcase(e.name, pattern)]
     if not chosen:
         raise ScenarioError(
-            "--only", pattern, "a glob matching a catalogue entry, e.g. 'imu.yaw:*' "
-            "(`tasr-fil faults --list`)"
+            key, pattern, "a glob matching a catalogue entry, e.g. 'imu.yaw:*' "
+            "(`tasr-fil faults --list`)", where
         )  # fmt: skip
     return chosen
+
+
+def recording_needed(entry: Entry) -> str | None:
+    """Which baseline recording a replay entry replays (``tlog`` or ``log``), else None."""
+    if not any(p.name == "file" for p in entry.params):
+        return None
+    return "tlog" if entry.target.startswith("uart") else "log"
+
+
+def fault_values(entry: Entry, start_s: float, recordings: Mapping[str, Path]) -> dict[str, Any]:
+    """The scenario values that inject ``entry`` from ``start_s`` for its test window: the
+    rig it requires (e.g. actuators = full) and its ``fault`` table, a replay fault's file
+    being the baseline's recording (``recordings``: ``tlog``, ``log``)."""
+    table: dict[str, Any] = {"target": entry.target, "kind": entry.kind, "start_s": start_s}
+    if entry.duration != "forbidden" and entry.test_duration_s is not None:
+        table["duration_s"] = entry.test_duration_s
+    needed = recording_needed(entry)
+    if needed is not None:
+        table["file"] = str(recordings[needed])
+    return {**dict(entry.requires), "fault": [table]}
+
+
+def as_documented(entry: Entry, record_as_expected: bool | None, aborted: bool) -> bool:
+    """Whether one run of ``entry`` reacted as its catalogue entry documents: a run stopped
+    on purpose (``RunAborted``) only for the entry that rehearses that stop; otherwise the
+    verdict of the fault's record in summary.json (:mod:`hil_bridge.faults.records`)."""
+    if aborted:
+        return entry.injector == RUN_ABORT
+    return record_as_expected is True
 
 
 def jobs(
@@ -96,16 +129,9 @@ def jobs(
 
     out = []
     for e in entries:
-        cfg = base
-        if e.requires:
-            cfg = loader.replace_values(cfg, **dict(e.requires))
-        table: dict[str, Any] = {"target": e.target, "kind": e.kind, "start_s": start_s}
-        if e.duration != "forbidden" and e.test_duration_s is not None:
-            table["duration_s"] = e.test_duration_s
-        if any(p.name == "file" for p in e.params):
-            table["file"] = str(recordings["tlog" if e.target.startswith("uart") else "log"])
-        cfg = loader.replace_values(cfg, fault=[table])
-        end = table.get("duration_s")
+        values = fault_values(e, start_s, recordings)
+        cfg = loader.replace_values(base, **values)
+        end = values["fault"][0].get("duration_s")
         out.append(
             MatrixJob(
                 e.name, cfg, start_s, None if end is None else start_s + end, baseline_final_m
@@ -207,10 +233,13 @@ def write(out: Path, meta: dict[str, Any], rows: Sequence[MatrixRow], bound_s: f
 __all__ = [
     "MatrixJob",
     "MatrixRow",
+    "as_documented",
+    "fault_values",
     "jobs",
     "map_runs",
     "matrix_json",
     "matrix_markdown",
+    "recording_needed",
     "select",
     "write",
 ]

@@ -22,7 +22,10 @@ def test_a_run_that_raises_is_a_row_with_its_error() -> None:
     cfg = config.load("spiral").with_overrides(["duration_s=2", "faults.stop_after_s=0.5"])
     result = campaign_task.run_row(cfg)
     assert result["status"] == "error" and result["summary_json"] is None
-    assert result["error"] == "RunAborted: run stopped at t = 0.501 s (faults.stop_after_s)"
+    error = str(result["error"])  # the tick it stops at follows the link schedule: not pinned
+    assert error.startswith("RunAborted: run stopped at t = 0.5") and error.endswith(
+        " s (faults.stop_after_s)"
+    )
 
 
 def test_a_task_that_raises_on_a_worker_is_a_row_not_a_dead_campaign(tmp_path: Path) -> None:

@@ -65,6 +65,34 @@ def test_compact_merges_the_parts(tmp_path: Path) -> None:
     assert table.read(tmp_path) == []
 
 
+def test_compact_from_memory_gives_the_table_a_read_back_gives(tmp_path: Path) -> None:
+    earlier = table.ResultsTable(tmp_path)  # a session that stopped: its parts stay
+    earlier.append(_row(0, "lost", error="KilledWorker: ..."))
+    earlier.append(_row(1, odd=1.5))
+    earlier.flush()
+    t = table.ResultsTable(tmp_path)  # the session that completes
+    t.append(_row(0))
+    t.flush()
+    t.append(_row(2, odd="text"))
+    t.append(_row(1))  # a repeat of a row of the earlier session: the first one is kept
+    t.flush()
+    expected = table.to_arrow(table.read(tmp_path)).to_pylist()  # a merge of the files
+    t.compact()
+    assert len(list((tmp_path / table.RESULTS).glob("part-*.parquet"))) == 1
+    assert table.read(tmp_path) == expected
+    assert [(r["row"], r["status"], r["odd"]) for r in expected] == [
+        (0, "ok", None), (1, "ok", "1.5"), (2, "ok", '"text"'),
+    ]  # fmt: skip
+    # a part this table did not write (nor find) is merged from the file
+    t.append(_row(3))
+    t.flush()
+    (tmp_path / table.RESULTS / "part-000009.parquet").write_bytes(
+        next((tmp_path / table.RESULTS).glob("part-000004.parquet")).read_bytes()
+    )
+    t.compact()
+    assert [r["row"] for r in table.read(tmp_path)] == [0, 1, 2, 3]
+
+
 def test_a_half_written_file_is_not_read(tmp_path: Path) -> None:
     t = table.ResultsTable(tmp_path)
     t.append(_row(0))
