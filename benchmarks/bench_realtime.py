@@ -5,7 +5,10 @@ socketcand hub, 50 Hz by the wall clock) and prints, for each process, the start
 of its ticks (p50, p99, max), the missed periods (ticks that started more than 20 ms
 late), the compute time per tick (wall and CPU, p50 / p99 / max), and the link checks:
 the plant's PWM-before-next-tick misses, UART bytes per tick against the budget, CAN load.
-Usage: ``python benchmarks/bench_realtime.py [--duration 60] [--spin-us 200] [--set k=v ...]``.
+Usage: ``python benchmarks/bench_realtime.py [--duration 60] [--spin-us 200] [--set k=v ...]
+[--compare fixed]``; ``--set firmware=qemu`` runs the STM32 image under QEMU, and
+``--compare fixed`` then runs the same scenario with that firmware and prints the settled
+RMS of both.
 The numbers depend on the machine and its load: run it on an otherwise idle machine.
 """
 
@@ -31,6 +34,7 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=60.0, help="run length [s]")
     ap.add_argument("--spin-us", type=int, default=200, help="busy-wait before a deadline [µs]")
     ap.add_argument("--set", dest="overrides", action="append", default=[])
+    ap.add_argument("--compare", default="", help="then the same run with this firmware")
     args = ap.parse_args()
     scn = config.load("spiral").with_overrides(
         ["mode=realtime", f"duration_s={args.duration}", "output.figures=false", *args.overrides]
@@ -48,7 +52,8 @@ def main() -> None:
         f"load average {os.getloadavg()[0]:.2f}"
     )
     print(f"wall {rr.run.wall_s:.2f} s; {yard.line()}")
-    for name, label in (("world", "world (plant, Jetson)"), ("stm32", "firmware (STM32 app)")):
+    fw_label = "firmware (QEMU image)" if scn.firmware == "qemu" else "firmware (STM32 app)"
+    for name, label in (("world", "world (plant, Jetson)"), ("stm32", fw_label)):
         d = rt[name]
         if d is None:
             continue
@@ -86,6 +91,23 @@ def main() -> None:
         f"θ_e {s['rms']['theta']:.4f} rad; firmware {s['firmware_state']['final']}, "
         f"{s['firmware_state']['tracking_ticks']} tracking ticks"
     )
+    if args.compare:
+        other = realtime.run(
+            scn.with_overrides([f"firmware={args.compare}"]), spin_us=args.spin_us
+        ).run.summary.as_dict()
+        for label, summary in ((scn.firmware, s), (args.compare, other)):
+            r = summary["rms_settled"]
+            print(
+                f"settled RMS ({label:>5}): x_e {r['x']:.4f} m, y_e {r['y']:.4f} m, "
+                f"z_e {r['z']:.4f} m, θ_e {r['theta']:.4f} rad; missed periods "
+                f"{summary['realtime']['timing']['missed_periods']}, PWM deadline misses "
+                f"{summary['timing']['deadline']['pwm_deadline_misses']}, "
+                f"{summary['firmware_state']['final']}"
+            )
+        ratios = {
+            k: s["rms_settled"][k] / other["rms_settled"][k] for k in ("x", "y", "z", "theta")
+        }
+        print("settled RMS ratio: " + ", ".join(f"{k} {v:.2f}" for k, v in ratios.items()))
 
 
 if __name__ == "__main__":

@@ -10,6 +10,9 @@
 #   make stm32-app-image REPLAY=run.mcap [REPLAY_TICKS=N]
 #                      the app image: the whole app on the recording's first N ticks
 #   make qemu-app      boot the app image under QEMU (its checksum and cycles on stdio)
+#   make stm32-rt RT_SCENARIO=scenario.json [RT_OUT=DIR]
+#                      the real-time image: the whole app on USART1 (MAVLink), USART2
+#                      (SLCAN: the CAN port under QEMU), USART3 (bench line), SysTick 50 Hz
 #
 # VECTORS=DIR selects the golden vectors compiled into the STM32 image (default: the 100 s
 # spiral, exported with `tasr-fil vectors spiral` into $(BUILD)/vectors); STM32_OUT=DIR
@@ -45,7 +48,7 @@ WARN := -Wall -Wextra -Wshadow -Wstrict-prototypes -Werror=double-promotion \
         -Werror=float-conversion -Werror=implicit-function-declaration
 CFLAGS_COMMON := -std=c99 -O2 $(WARN) -I$(FW)/include -I$(GEN)
 
-.PHONY: native nofloat stm32 stm32-app stm32-app-image qemu qemu-app gen clean FORCE
+.PHONY: native nofloat stm32 stm32-app stm32-app-image stm32-rt qemu qemu-app gen clean FORCE
 .DELETE_ON_ERROR:
 
 native: $(NATIVE)/libtasr_fw.so
@@ -218,6 +221,37 @@ qemu-app: $(APP_IMG)/tasr_app.elf
 	$(QEMU) -M netduinoplus2 -nographic -monitor none -serial stdio \
 	    -semihosting-config enable=on,target=native \
 	    -icount shift=$(QEMU_ICOUNT_SHIFT),sleep=off -kernel $<
+
+# --- the real-time image: the whole app on the board's peripherals, paced by SysTick ---------
+
+RT_OUT ?= $(STM32)/rt
+RT_IMG_OBJ := $(addprefix $(STM32)/,$(FW_SRC:.c=.o)) $(STM32_APP_OBJ) \
+              $(APP_IMG)/tasr_can.o $(APP_IMG)/codec_glue.o $(RT_OUT)/startup.o \
+              $(RT_OUT)/board.o $(RT_OUT)/rt_main.o
+
+# which scenario the image is configured for: rewritten only when its file changes
+$(RT_OUT)/gen/scenario.id: FORCE
+	@test -n "$(RT_SCENARIO)" || { echo "stm32-rt needs RT_SCENARIO=scenario.json"; exit 2; }
+	@mkdir -p $(@D)
+	@{ echo "$(abspath $(RT_SCENARIO))"; cksum < $(RT_SCENARIO); } > $@.tmp
+	@if cmp -s $@.tmp $@; then rm $@.tmp; else mv $@.tmp $@; fi
+
+$(RT_OUT)/gen/rt_config.h: $(FW)/tools/gen_rt_config.py $(FW)/tools/gen_app_replay.py \
+                           $(RT_OUT)/gen/scenario.id
+	@mkdir -p $(@D)
+	$(PYTHON) $(FW)/tools/gen_rt_config.py $(RT_SCENARIO) $@
+
+$(RT_OUT)/%.o: $(FW)/stm32/%.c $(HEADERS) $(wildcard $(FW)/stm32/*.h) $(RT_OUT)/gen/rt_config.h \
+               $(GEN)/mavlink/common/mavlink.h
+	@mkdir -p $(@D)
+	$(ARM_CC) $(ARM_CFLAGS) -Werror $(APP_CFLAGS) -I$(RT_OUT)/gen -c $< -o $@
+
+$(RT_OUT)/tasr_rt.elf: $(RT_IMG_OBJ) $(FW)/stm32/stm32f405.ld
+	$(ARM_CC) $(ARM_FLAGS) -T$(FW)/stm32/stm32f405.ld -nostartfiles --specs=nano.specs \
+	    -Wl,--gc-sections -Wl,-Map=$(RT_OUT)/tasr_rt.map $(RT_IMG_OBJ) -lm -o $@
+
+stm32-rt: $(RT_OUT)/tasr_rt.elf
+	@$(PYTHON) $(FW)/tools/size_report.py $(RT_OUT)/tasr_rt.elf $(ARM_PREFIX)
 
 qemu: $(STM32)/tasr_fw.elf
 	$(QEMU) -M netduinoplus2 -nographic -monitor none -serial stdio \

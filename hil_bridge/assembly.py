@@ -190,6 +190,7 @@ CONTROL_LAWS: dict[str, Callable[[Config], TickFirmware]] = {
     "float": _float_law,
     "fixed": _fixed_law,
     "c": _c_law,
+    "qemu": _fixed_law,  # the image's law is the C one, bit-exact with fixed (ports/qemu.py)
 }
 
 
@@ -262,6 +263,7 @@ FIRMWARE_APPS: dict[str, Callable[[Hal, Callable[[], TickFirmware], AppConfig], 
     "float": FirmwareApp,
     "fixed": FirmwareApp,
     "c": _c_app,
+    "qemu": _c_app,  # the image's app, natively (a replay of a qemu run's scenario)
 }
 
 

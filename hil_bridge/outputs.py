@@ -208,7 +208,7 @@ def _realtime_lines(rt: dict[str, Any]) -> list[str]:
     """Wall-clock pacing of a real-time run: phase, lateness, missed periods, compute."""
     lines = [
         f"  real time: firmware phase {rt['stm32_phase_us']} µs ({rt['stm32_phase']}; world "
-        f"tick p99 {rt['world_tick_p99_first_s_us']} µs over the first second); missed "
+        f"tick p95 {rt['world_tick_p95_us']} µs over ticks 10-109); missed "
         f"periods {rt['missed_periods']} (counted as deadline violations)"
     ]
     for side in ("world", "stm32"):

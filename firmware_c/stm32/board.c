@@ -9,9 +9,15 @@ static volatile uint32_t systick_count;
 static uint16_t pwm_shadow[18];
 
 void SysTick_Handler(void);
+/* An image's own work at each SysTick (the real-time image's time base); none by default. */
+__attribute__((weak)) void board_on_systick(void)
+{
+}
+
 void SysTick_Handler(void)
 {
     systick_count++;
+    board_on_systick();
 }
 
 static int wait_flag(volatile uint32_t *reg, uint32_t mask)
@@ -129,6 +135,11 @@ uint32_t board_wait_tick(void)
     while (systick_count == seen) {
         __asm__ volatile("wfi");
     }
+    return systick_count;
+}
+
+uint32_t board_wait_count(void)
+{
     return systick_count;
 }
 

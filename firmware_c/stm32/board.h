@@ -30,6 +30,12 @@ int board_init(void);
 /* Sleep (WFI) until the next SysTick; return the number of SysTick interrupts so far. */
 uint32_t board_wait_tick(void);
 
+/* The number of SysTick interrupts so far (no wait). */
+uint32_t board_wait_count(void);
+
+/* Called from the SysTick interrupt after the count (weak, empty unless an image has one). */
+void board_on_systick(void);
+
 /* SysTick's current value: counts down from BOARD_SYSTICK_RELOAD at SYSCLK. */
 uint32_t board_systick_value(void);
 

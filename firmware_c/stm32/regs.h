@@ -14,6 +14,9 @@
 #define SYST_CSR_ENABLE (1u << 0)
 #define SYST_CSR_TICKINT (1u << 1)
 #define SYST_CSR_CLKSOURCE (1u << 2) /* the processor clock */
+#define SCB_ICSR REG32(0xE000ED04u)  /* interrupt control and state */
+#define SCB_ICSR_PENDSTSET (1u << 26) /* SysTick pending */
+#define NVIC_ISER(n) REG32(0xE000E100u + 4u * (uint32_t)(n)) /* interrupt set-enable */
 
 /* RCC, FLASH */
 #define RCC_BASE 0x40023800u
@@ -42,6 +45,19 @@ enum { PORT_A, PORT_B, PORT_C, PORT_D, PORT_E };
 #define USART1_BRR REG32(USART1_BASE + 0x08u)
 #define USART1_CR1 REG32(USART1_BASE + 0x0Cu)
 #define USART_SR_TXE (1u << 7)
+#define USART_SR_RXNE (1u << 5)
+#define USART_CR1_RXNEIE (1u << 5)
+
+/* any USART by base: USART2 and USART3 on APB1 (the real-time image's SLCAN and bench) */
+#define USART2_BASE 0x40004400u
+#define USART3_BASE 0x40004800u
+#define USART_SR(b) REG32((b) + 0x00u)
+#define USART_DR(b) REG32((b) + 0x04u)
+#define USART_BRR(b) REG32((b) + 0x08u)
+#define USART_CR1(b) REG32((b) + 0x0Cu)
+#define IRQ_USART1 37u /* NVIC lines (RM0090 table 61) */
+#define IRQ_USART2 38u
+#define IRQ_USART3 39u
 #define USART_CR1_UE (1u << 13)
 #define USART_CR1_TE (1u << 3)
 #define USART_CR1_RE (1u << 2)

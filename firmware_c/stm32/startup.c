@@ -8,6 +8,10 @@ int main(void);
 void Reset_Handler(void);
 void Default_Handler(void);
 void SysTick_Handler(void);
+/* the USARTs' interrupts: the real-time image's receive rings (weak: unused elsewhere) */
+void USART1_IRQHandler(void) __attribute__((weak, alias("Default_Handler")));
+void USART2_IRQHandler(void) __attribute__((weak, alias("Default_Handler")));
+void USART3_IRQHandler(void) __attribute__((weak, alias("Default_Handler")));
 
 #define N_IRQ 82 /* STM32F405 interrupt lines */
 
@@ -53,5 +57,9 @@ __attribute__((section(".isr_vector"), used)) static const vector_t vectors[16 +
     0,               /* reserved */
     Default_Handler, /* PendSV */
     SysTick_Handler,
-    [16 ... 16 + N_IRQ - 1] = Default_Handler,
+    [16 ... 16 + IRQ_USART1 - 1] = Default_Handler,
+    [16 + IRQ_USART1] = USART1_IRQHandler,
+    [16 + IRQ_USART2] = USART2_IRQHandler,
+    [16 + IRQ_USART3] = USART3_IRQHandler,
+    [16 + IRQ_USART3 + 1 ... 16 + N_IRQ - 1] = Default_Handler,
 };

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from hil_bridge.config.fields import ParamValue, check_value
-from hil_bridge.config.sections import Config
+from hil_bridge.config.sections import QEMU_MODES, Config
 from hil_bridge.config.table import PARAMS_BY_KEY, build, defaults, flatten
 from hil_bridge.errors import ScenarioError
 from hil_bridge.faults.table import check_faults, parse_shorthand
@@ -292,6 +292,14 @@ def check_rules(cfg: Config, where: str = "") -> None:
             where,
         )
     check_faults(cfg, duration, where)
+    if cfg.firmware == "qemu" and cfg.mode not in QEMU_MODES:
+        raise ScenarioError(
+            "firmware",
+            cfg.firmware,
+            f"'float', 'fixed' or 'c' with mode = {cfg.mode!r} (the STM32 image under QEMU "
+            f"runs on real time: use mode = {QEMU_MODES[0]!r})",
+            where,
+        )
     flat = flatten(cfg)
     for p in PARAMS_BY_KEY.values():
         if p.modes and cfg.mode not in p.modes and flat[p.key] != p.default:

@@ -18,7 +18,8 @@ from hil_bridge.faults.model import FaultSpec
 from hil_bridge.faults.table import FaultTables
 
 CONTROLLERS = ("tds-leso-bsc", "leso-bsc", "bsc")
-FIRMWARES = ("float", "fixed", "c")
+FIRMWARES = ("float", "fixed", "c", "qemu")
+QEMU_MODES = ("realtime",)  # firmware = "qemu": the STM32 image under QEMU, on real time
 MODES = ("lockstep", "inprocess", "realtime")
 TIMING_CHECKS = ("freshness", "budget", "deadline")
 POSITION_LIMIT_M = 1e4  # [m] any coordinate of a pose or path
@@ -490,7 +491,8 @@ class Config:
         str,
         "fixed",
         "control-law implementation: float64 golden model, the fixed-point STM32 firmware, "
-        "or its C build (firmware_c/, native, bit-exact with fixed)",
+        "or its C build (firmware_c/, native, bit-exact with fixed); qemu: the C build's "
+        "STM32F405 image under qemu-system-arm (realtime mode only)",
         choices=FIRMWARES,
     )
     actuators: str = param(

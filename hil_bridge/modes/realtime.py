@@ -53,6 +53,7 @@ from hil_bridge import assembly
 from hil_bridge.config import Config
 from hil_bridge.faults.records import Detection, FaultRecord, fault_records
 from hil_bridge.pacer import DEFAULT_SPIN_US
+from hil_bridge.ports import qemu
 from hil_bridge.ports.socketcand_hub import HubFrame, SocketcandHub
 from hil_bridge.ports.wallclock import WallClock, signing_time_at
 from hil_bridge.processes.child import FIRMWARE, READY_TIMEOUT_S, WORLD
@@ -108,6 +109,8 @@ def run(
     """Run the scenario in real time (see the module doc); write files into ``out_dir``."""
     plan = plan_links(cfg)
     n_ticks = assembly.make_planner(cfg).tick_count
+    if cfg.firmware == "qemu" and plan.firmware_process:
+        qemu.build_image(cfg)  # before any process starts: a missing tool is one line
     collected = _run_processes(cfg, plan, n_ticks, progress, spin_us)
     cfg = with_session_start(cfg, collected.session_rtc)
     ts = merge(collected, n_ticks)
@@ -198,7 +201,7 @@ def _run_processes(
         def on_message(process: str, kind: str, payload: Any) -> None:
             if process == WORLD and kind == "measured":
                 measured.update(payload)
-                new = choose_phase_us(cfg, payload["tick_p99_us"])
+                new = choose_phase_us(cfg, payload["tick_p95_us"])
                 if plan.firmware_process and new != phase_us:
                     sup.send(FIRMWARE, ("phase", new))
 
@@ -216,28 +219,30 @@ def _run_processes(
         hub_stats,
         wall,
         can_budget_bits(cfg.link.can.bitrate),
-        measured.get("tick_p99_us"),
+        measured.get("tick_p95_us"),
         rtc,
     )
 
 
-PHASE_MARGIN_US = 1_000  # [µs] past the world's p99 tick: the hub's relay and the pty
+PHASE_MARGIN_US = 1_000  # [µs] past the world's p95 tick: the hub's relay and the pty
 PHASE_MAX_US = 15_000  # [µs] the firmware's tick must still finish before t_k + 20 ms
+PHASE_MIN_US = 1_000  # [µs] the sensor frames' hop through the socketcand hub
 
 
-def choose_phase_us(cfg: Config, world_tick_p99_us: int) -> int:
+def choose_phase_us(cfg: Config, world_tick_p95_us: int) -> int:
     """The firmware's tick offset after the world's [µs].
 
-    ``realtime.stm32_phase = "auto"``: the world's tick p99 over the run's first second
+    ``realtime.stm32_phase = "auto"``: the world's tick p95 over its ticks 10..109 (2 s)
     plus a margin, rounded up to 100 µs, so the firmware finds the fix and the sensor
-    frames of t_k (the firmware switches to it from its next tick); never less than
-    ``link.stm32_phase_us``, never more than 15 ms. ``"fixed"``: ``link.stm32_phase_us``
-    throughout.
+    frames of t_k (the firmware switches to it from its next tick); at least 1 ms, at most
+    15 ms. The pty carries the fix at once (lockstep's 5 ms phase waits for its 3.9 ms on a
+    115200 baud wire), so the measured phase is the earliest that sees it. ``"fixed"``:
+    ``link.stm32_phase_us`` throughout (also the phase before the first measurement).
     """
     if cfg.realtime.stm32_phase == "fixed":
         return cfg.link.stm32_phase_us
-    want = -(-(world_tick_p99_us + PHASE_MARGIN_US) // 100) * 100
-    return min(PHASE_MAX_US, max(cfg.link.stm32_phase_us, want))
+    want = -(-(world_tick_p95_us + PHASE_MARGIN_US) // 100) * 100
+    return min(PHASE_MAX_US, max(PHASE_MIN_US, want))
 
 
 # --- recording ------------------------------------------------------------------------------

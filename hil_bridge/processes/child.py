@@ -7,12 +7,15 @@ import logging
 import signal
 import traceback
 from multiprocessing.connection import Connection
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from hil_bridge.config import Config
 from hil_bridge.errors import RealtimeError
 from hil_bridge.processes.plan import LinkPlan
 from hil_bridge.processes.sides import FirmwareSide, WorldSide
+
+if TYPE_CHECKING:
+    from hil_bridge.processes.qemu_side import QemuSide
 
 FIRMWARE = "firmware"
 WORLD = "world"
@@ -37,12 +40,16 @@ def child_main(conn: Connection, role: str, scn: Config, plan: LinkPlan) -> None
     """Entry point of a real-time process: config → ready → go → done → close."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C: the coordinator stops us
     logging.getLogger("can.interfaces.socketcand.socketcand").addFilter(_quiet_partial_reads)
-    side: FirmwareSide | WorldSide | None = None
+    side: FirmwareSide | WorldSide | QemuSide | None = None
     try:
         msg = _recv(conn, READY_TIMEOUT_S)
         if msg[0] != "config":
             return
-        if role == FIRMWARE:
+        if role == FIRMWARE and scn.firmware == "qemu":
+            from hil_bridge.processes.qemu_side import QemuSide  # noqa: PLC0415  # on use only
+
+            side = QemuSide(scn, plan, **msg[1])
+        elif role == FIRMWARE:
             side = FirmwareSide(scn, plan, **msg[1])
         else:
             side = WorldSide(scn, plan, **msg[1])

@@ -44,7 +44,7 @@ class Collected:
     hub_stats: dict[str, Any] | None
     wall_s: float
     can_budget_bits: int  # [bit] per 0.02 s tick at the scenario's bit rate
-    world_tick_p99_us: int | None  # [µs] the world's tick p99 over the run's first second
+    world_tick_p95_us: int | None  # [µs] the world's tick p95 over its ticks 10..109
     session_rtc: int = 0  # [10 µs since 2015] what the nodes' clocks read at the common start
 
     def final_phase_us(self, initial_us: int) -> int:
@@ -186,7 +186,7 @@ def timing_section(
         "stm32_phase": cfg.realtime.stm32_phase,
         "stm32_phase_us": c.final_phase_us(cfg.link.stm32_phase_us),
         "stm32_phase_changes": [list(x) for x in fw.phase_changes] if fw is not None else [],
-        "world_tick_p99_first_s_us": c.world_tick_p99_us,
+        "world_tick_p95_us": c.world_tick_p95_us,
         "world": {
             **world_jit.as_dict(),
             "compute_us": spread(w.compute_us[:n]),

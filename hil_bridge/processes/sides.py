@@ -48,7 +48,9 @@ from protocols.signing_time import SigningClock
 PROGRESS_STEPS = 100  # progress reports per run: one per percent (a display's 25 % lands)
 
 
-MEASURE_TICKS = 50  # world ticks measured before the firmware's phase is chosen (1 s)
+WARMUP_TICKS = 10  # world ticks left out of the measurement: first-time costs (0.2 s)
+MEASURE_TICKS = 110  # the world's phase is chosen from its ticks 10..109 (2 s)
+PHASE_PERCENTILE = 95  # one preempted tick in the window must not set the phase
 
 
 def stop_requested(conn: Connection) -> bool:
@@ -289,7 +291,9 @@ class WorldSide:
             cpu[k] = (time.thread_time_ns() - a_cpu) * 1e-3
             compute[k] = (time.perf_counter_ns() - a) * 1e-3
             if k + 1 == MEASURE_TICKS:  # the firmware's phase follows what this tick costs
-                conn.send(("measured", {"tick_p99_us": int(np.percentile(compute[: k + 1], 99))}))
+                window = compute[WARMUP_TICKS : k + 1]
+                p95 = int(np.percentile(window, PHASE_PERCENTILE))
+                conn.send(("measured", {"tick_p95_us": p95}))
             if (k + 1) * PROGRESS_STEPS // n_ticks != k * PROGRESS_STEPS // n_ticks:
                 conn.send(("progress", k + 1))
         self.jetson.shutdown()  # an orderly end: the signing time is stored

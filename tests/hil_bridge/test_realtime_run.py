@@ -128,20 +128,20 @@ def test_outputs_write_the_summary_and_print_the_timing(
 def test_the_firmware_phase_follows_the_measured_world_tick(runs: dict[str, Any]) -> None:
     rt_t = runs["rt"].run.summary.as_dict()["realtime"]["timing"]
     assert rt_t["stm32_phase"] == "auto"
-    p99 = rt_t["world_tick_p99_first_s_us"]
-    assert p99 is not None and p99 > 0
-    assert rt_t["stm32_phase_us"] == realtime.choose_phase_us(runs["scn"], p99)
-    assert rt_t["stm32_phase_us"] > p99  # the fix of t_k is out before the firmware reads
+    p95 = rt_t["world_tick_p95_us"]
+    assert p95 is not None and p95 > 0
+    assert rt_t["stm32_phase_us"] == realtime.choose_phase_us(runs["scn"], p95)
+    assert rt_t["stm32_phase_us"] > p95  # the fix of t_k is out before the firmware reads
     changes = rt_t["stm32_phase_changes"]
     if changes:  # none when the measured phase equals the initial one
         assert changes[-1][1] == rt_t["stm32_phase_us"]
-        assert changes[0][0] >= 50  # after the world's first second was measured
+        assert changes[0][0] >= 110  # after the world's ticks 10..109 were measured
 
 
 def test_choose_phase_is_bounded_and_fixed_means_fixed() -> None:
     base = config.load("spiral").with_overrides(["mode=realtime"])
-    assert realtime.choose_phase_us(base, 0) == 5000  # never below link.stm32_phase_us
-    assert realtime.choose_phase_us(base, 4071) == 5100  # p99 + 1 ms, up to 100 µs
+    assert realtime.choose_phase_us(base, 0) == 1000  # never below 1 ms
+    assert realtime.choose_phase_us(base, 3071) == 4100  # p99 + 1 ms, up to 100 µs
     assert realtime.choose_phase_us(base, 40_000) == 15_000  # the tick must still fit
     fixed = base.with_overrides(["realtime.stm32_phase=fixed", "link.stm32_phase_us=2500"])
     assert realtime.choose_phase_us(fixed, 9000) == 2500
