@@ -1,11 +1,13 @@
-"""Lockstep firmware-in-the-loop speed: the 100 s spiral (5,000 ticks), recording on.
+"""Lockstep firmware-in-the-loop speed: the 100 s spiral (5,000 ticks), recording on and off.
 
-Prints the wall time as a multiple of the calib yardstick (:mod:`calib`, measured in the
-same process before and after) and the real-time factor (median of N runs), then one profiled run's
-breakdown of where the time goes: the STM32 firmware tick (its control law separately),
-the Jetson node, the plant's nodes (plant integration included), the links, the MAVLink and
-CAN codecs, and the recording. Usage:
-``python benchmarks/bench_fil.py [--runs 3] [--no-record] [--set k=v ...]``.
+Prints the wall time of the run with the recording (MCAP, tlog, candump) and without it as
+multiples of the calib yardstick (:mod:`calib`, measured in the same process before and
+after) and the real-time factor (median of N runs each, the two kinds of run alternating),
+then one profiled run's breakdown of where the time goes: the STM32 firmware tick (its
+control law separately), the Jetson node, the plant's nodes (plant integration included),
+the links, the MAVLink and CAN codecs, and the recording. It measures the code of the tree
+it is in. Usage: ``python benchmarks/bench_fil.py [--runs 3] [--no-record | --record-only]
+[--no-profile] [--set k=v ...]``.
 """
 
 from __future__ import annotations
@@ -14,9 +16,12 @@ import argparse
 import cProfile
 import pstats
 import statistics
+import sys
 import tempfile
 import time
 from pathlib import Path
+
+sys.path.insert(1, str(Path(__file__).resolve().parents[1]))  # this tree's packages
 
 from calib import Yardstick
 
@@ -49,25 +54,41 @@ def main() -> None:
     """Run and print."""
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--runs", type=int, default=3)
-    ap.add_argument("--no-record", action="store_true")
+    which = ap.add_mutually_exclusive_group()
+    which.add_argument("--no-record", action="store_true", help="only the unrecorded run")
+    which.add_argument("--record-only", action="store_true", help="only the recorded run")
+    ap.add_argument("--no-profile", action="store_true", help="skip the profiled run")
     ap.add_argument("--set", dest="overrides", action="append", default=[])
     args = ap.parse_args()
     scn = config.load("spiral").with_overrides(["output.figures=false", *args.overrides])
     duration = config.run_duration_s(scn)
-    record = not args.no_record
+    modes = [True, False]
+    if args.no_record:
+        modes = [False]
+    elif args.record_only:
+        modes = [True]
     yard = Yardstick()
-    walls = [_run(scn, record) for _ in range(args.runs)]
-    wall = statistics.median(walls)
+    walls: dict[bool, list[float]] = {m: [] for m in modes}
+    for _ in range(args.runs):
+        for record in modes:
+            walls[record].append(_run(scn, record))
     yard.finish()
     print(
         f"FIL lockstep spiral, {duration:g} s simulated, firmware={scn.firmware}, "
-        f"actuators={scn.actuators}, recording {'on' if record else 'off'}"
+        f"actuators={scn.actuators}"
     )
     print(yard.line())
-    print(
-        f"wall: {yard.multiple(wall)}, median of {args.runs} (min {min(walls):.2f} s, max "
-        f"{max(walls):.2f} s); real-time factor {duration / wall:.1f}x on this machine"
-    )
+    for record in modes:
+        w = walls[record]
+        wall = statistics.median(w)
+        print(
+            f"recording {'on ' if record else 'off'}: {yard.multiple(wall)}, median of "
+            f"{args.runs} (min {min(w):.2f} s, max {max(w):.2f} s); real-time factor "
+            f"{duration / wall:.1f}x on this machine"
+        )
+    if args.no_profile:
+        return
+    record = modes[0]
     prof = cProfile.Profile()
     with tempfile.TemporaryDirectory() as tmp:
         prof.enable()
@@ -86,8 +107,9 @@ def main() -> None:
         if f == "run_until"
     )
     print(
-        f"where the time goes (one profiled run, {run_total:.2f} s under the profiler; "
-        "cumulative, nested lines are part of the line above):"
+        f"where the time goes (one profiled run, recording {'on' if record else 'off'}, "
+        f"{run_total:.2f} s under the profiler; cumulative, nested lines are part of the line "
+        "above):"
     )
     for label, sub, _name in PARTS:
         t = cumulative.get((label, sub), 0.0)

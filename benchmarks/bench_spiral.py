@@ -4,14 +4,19 @@ Prints the wall time as a multiple of the calib yardstick (:mod:`calib`, measure
 same process before and after) and the real-time factor of the whole closed loop (median
 of N runs), and
 the split between controller and plant, beside the paper's 0.701 s MATLAB figure for its
-controller alone. Usage: ``python benchmarks/bench_spiral.py [--runs 5] [--set k=v ...]``.
+controller alone. It measures the code of the tree it is in. Usage:
+``python benchmarks/bench_spiral.py [--runs 5] [--set k=v ...]``.
 """
 
 from __future__ import annotations
 
 import argparse
 import statistics
+import sys
 import time
+from pathlib import Path
+
+sys.path.insert(1, str(Path(__file__).resolve().parents[1]))  # this tree's packages
 
 from calib import Yardstick
 

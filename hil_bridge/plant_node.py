@@ -190,15 +190,24 @@ class PlantNode:
 
     def _apply_frames(self) -> None:
         verifier = self.pwm_verifier
+        feed = self.rx.feed_raw
         for frame in self._arrived_frames():
-            d = self.rx.feed(frame)  # E2E checks, counted (the verifier decides commands)
-            fid, t_us = frame.arbitration_id, frame.timestamp_us
+            fid, data, t_us = frame.arbitration_id, frame.data, frame.timestamp_us
+            d = feed(fid, data, t_us)  # E2E checks, counted (the verifier decides commands)
             if verifier is not None and fid in self._authenticated_ids:
+                # a frame the receiver decoded passed the DLC, CRC and ranges the verifier
+                # checks (its counter does not decide there): it is used as decoded
                 if fid == self._auth_id:
-                    for c in verifier.verify_raw(fid, frame.data, t_us) or ():
+                    if d is None:
+                        cmds = verifier.verify_raw(fid, data, t_us)
+                    else:
+                        cmds = verifier.verify(d, t_us)
+                    for c in cmds or ():
                         self._apply_command(c, t_us)
+                elif d is None:
+                    verifier.offer_raw(fid, data, t_us)  # held until the PWM_AUTH
                 else:
-                    verifier.offer_raw(fid, frame.data, t_us)  # held until the PWM_AUTH
+                    verifier.offer(d, data)
             elif d is not None and d.name != AUTH_FRAME:
                 self._apply_command(d, t_us)
 

@@ -193,12 +193,15 @@ class Scheduler:
             )
         events = 0
         heap = self._heap
+        clock = self._clock
         while heap and heap[0].t_us <= t_end_us:
             entry = heapq.heappop(heap)
             handle = entry.handle
             if handle.cancelled:
                 continue
-            self._clock.set(entry.t_us)
+            # entries were checked when pushed and leave the heap in time order, never
+            # before now: the clock moves without checking again
+            clock._t_us = entry.t_us
             if handle.period_us is not None:
                 # Re-arm before the call, so a callback that raises leaves the task scheduled.
                 heapq.heappush(

@@ -62,6 +62,8 @@ PWM_CHANNELS = 18  # pulse signals Pulse00..Pulse17 over the PWM_CMD_* frames
 PWM_PREFIX = "PWM_CMD_"
 _PULSE_RE = re.compile(r"^Pulse(\d{2})$")
 
+CHECKED_PAYLOADS = 1024  # payloads whose check result each message layout keeps
+_INT_ONLY = frozenset({int})
 CRC8_POLY = 0x1D  # SAE J1850
 CRC8_INIT = 0xFF
 CRC8_XOR_OUT = 0xFF
@@ -180,10 +182,47 @@ class MessageLayout:
     # payload signal names in DBC order, and the E2E CRC state after the data id.
     signal_names: tuple[str, ...] = field(init=False, repr=False, compare=False)
     e2e_seed: int = field(init=False, repr=False, compare=False)
+    # per signal (start bit, mask, sign bit or 0, 2^length or 0, raw min, raw max): what
+    # packing, unpacking and the range check read, without an attribute lookup each
+    bits: tuple[tuple[int, int, int, int, int, int], ...] = field(
+        init=False, repr=False, compare=False
+    )
+
+    # payloads whose CRC and ranges passed → their raw values: a pure function of the
+    # bytes, and a bus brings the same payloads again and again (counter × values)
+    checked: dict[bytes, tuple[int, ...]] = field(init=False, repr=False, compare=False, hash=False)
+
+    # (counter, raw values) → the payload pack made of them (a pure function as well)
+    packed: dict[tuple[int, ...], bytes] = field(init=False, repr=False, compare=False, hash=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "signal_names", tuple(s.name for s in self.signals))
         object.__setattr__(self, "e2e_seed", _e2e_seed(self.data_id))
+        object.__setattr__(self, "checked", {})
+        object.__setattr__(self, "packed", {})
+        object.__setattr__(
+            self,
+            "bits",
+            tuple(
+                (
+                    s.start,
+                    s.mask,
+                    (1 << (s.length - 1)) if s.signed else 0,
+                    (1 << s.length) if s.signed else 0,
+                    s.raw_min,
+                    s.raw_max,
+                )
+                for s in self.signals
+            ),
+        )
+
+    def remember_checked(self, data: bytes, raw: tuple[int, ...]) -> None:
+        """Keep ``data``'s checked raw values (bounded: the oldest half goes when full)."""
+        cache = self.checked
+        if len(cache) >= CHECKED_PAYLOADS:
+            for key in list(cache)[: CHECKED_PAYLOADS // 2]:
+                del cache[key]
+        cache[data] = raw
 
     def signal(self, name: str) -> SignalLayout:
         """The payload signal called ``name``."""
@@ -199,7 +238,15 @@ class MessageLayout:
 
         Raises EncodeError naming the signal when a value is outside its DBC range.
         """
-        if len(raw) != len(self.signals):
+        key = (counter, *raw)
+        if {type(v) for v in raw} <= _INT_ONLY:  # exact ints: the cache may answer
+            data = self.packed.get(key)
+            if data is not None:
+                return data
+        else:
+            key = ()
+        bits = self.bits
+        if len(raw) != len(bits):
             raise EncodeError(
                 f"{self.name} takes {len(self.signals)} raw values {list(self.signal_names)}: "
                 f"{len(raw)} given"
@@ -207,32 +254,51 @@ class MessageLayout:
         if not 0 <= counter < COUNTER_MOD:
             raise EncodeError(f"{self.name} counter {counter} is not allowed: 0..15")
         word = counter << 8
-        for sig, value in zip(self.signals, raw, strict=True):
-            if not (isinstance(value, int) and sig.raw_min <= value <= sig.raw_max):
+        for i, (start, mask, _sign, _span, lo, hi) in enumerate(bits):
+            value = raw[i]
+            if not (isinstance(value, int) and lo <= value <= hi):
+                sig = self.signals[i]
                 raise EncodeError(
                     f"{self.name}.{sig.name} raw {value!r} is not allowed: "
                     f"an integer in [{sig.raw_min}, {sig.raw_max}] "
                     f"([{sig.minimum:g}, {sig.maximum:g}] {sig.unit})"
                 )
-            word |= (value & sig.mask) << sig.start
+            word |= (value & mask) << start
         body = word.to_bytes(self.dlc, "little")[1:]
-        return bytes((_e2e_crc_body(self.e2e_seed, body),)) + body
+        crc = self.e2e_seed
+        table = _CRC8_TABLE
+        for b in body:
+            crc = table[crc ^ b]
+        data = bytes((crc ^ CRC8_XOR_OUT,)) + body
+        if key:
+            cache = self.packed
+            if len(cache) >= CHECKED_PAYLOADS:
+                for old in list(cache)[: CHECKED_PAYLOADS // 2]:
+                    del cache[old]
+            cache[key] = data
+        return data
 
     def unpack(self, data: bytes) -> tuple[int, ...]:
         """Raw values (DBC order, sign-extended) of a payload of this message's DLC."""
         word = int.from_bytes(data, "little")
         out = []
-        for sig in self.signals:
-            v = (word >> sig.start) & sig.mask
-            if sig.signed and v >> (sig.length - 1):
-                v -= 1 << sig.length
+        for start, mask, sign, span, _lo, _hi in self.bits:
+            v = (word >> start) & mask
+            if v & sign:  # sign is 0 for an unsigned signal
+                v -= span
             out.append(v)
         return tuple(out)
 
     def encode(self, counter: int, values: Mapping[str, int]) -> bytes:
         """Frame payload from raw values by signal name (every signal required)."""
-        missing = set(self.signal_names) - set(values)
-        extra = set(values) - set(self.signal_names)
+        names = self.signal_names
+        if len(values) == len(names):
+            try:
+                return self.pack(counter, [values[n] for n in names])
+            except KeyError:
+                pass  # a name is wrong: say which below
+        missing = set(names) - set(values)
+        extra = set(values) - set(names)
         if missing or extra:
             raise EncodeError(
                 f"{self.name} raw values: missing {sorted(missing)}, unknown {sorted(extra)}; "
@@ -389,6 +455,14 @@ class CanDatabase:
             )
         return tuple(out)
 
+    @functools.cached_property
+    def pwm_channels(self) -> dict[str, tuple[tuple[str, int], ...]]:
+        """Per PWM_CMD_* message: (signal name, channel index) of each of its signals."""
+        return {
+            layout.name: tuple(zip(layout.signal_names, chans, strict=True))
+            for layout, chans in self.pwm_messages
+        }
+
 
 def load_cantools_database() -> Any:
     """The packaged DBC loaded by cantools with ``strict=True``."""
@@ -417,6 +491,7 @@ class CanTransmitter:
 
     def __init__(self, db: CanDatabase | None = None) -> None:
         self._db = load_database() if db is None else db
+        self._by_name = self._db.by_name
         self._counters: dict[int, int] = {}
 
     @property
@@ -430,11 +505,17 @@ class CanTransmitter:
 
     def frame(self, name: str, raw: Sequence[int] | Mapping[str, int]) -> tuple[int, bytes]:
         """(arbitration id, payload) of the next frame of ``name`` with these raw values."""
-        layout = self._db.message(name)
-        ctr = self._counters.get(layout.frame_id, 0)
-        data = layout.encode(ctr, raw) if isinstance(raw, Mapping) else layout.pack(ctr, raw)
-        self._counters[layout.frame_id] = (ctr + 1) % COUNTER_MOD
-        return layout.frame_id, data
+        layout = self._by_name.get(name)
+        if layout is None:
+            layout = self._db.message(name)  # raises with the allowed names
+        fid = layout.frame_id
+        ctr = self._counters.get(fid, 0)
+        if isinstance(raw, list | tuple) or not isinstance(raw, Mapping):
+            data = layout.pack(ctr, raw)
+        else:
+            data = layout.encode(ctr, raw)
+        self._counters[fid] = (ctr + 1) % COUNTER_MOD
+        return fid, data
 
     def pwm_frames(self, pulses_us: Sequence[int]) -> list[tuple[int, bytes]]:
         """The PWM_CMD_* frames of one tick from the 18 pulse widths [µs] (channel order)."""
@@ -442,8 +523,9 @@ class CanTransmitter:
             raise EncodeError(
                 f"{len(pulses_us)} pulse widths given: exactly {PWM_CHANNELS} are allowed"
             )
+        frame = self.frame
         return [
-            self.frame(layout.name, [pulses_us[c] for c in chans])
+            frame(layout.name, [pulses_us[c] for c in chans])
             for layout, chans in self._db.pwm_messages
         ]
 
@@ -607,21 +689,37 @@ class CanReceiver:
                 "wrong_dlc", name, timestamp_us, f"{name} DLC {len(data)}: {layout.dlc} expected"
             )
             return None
-        if _e2e_crc_body(layout.e2e_seed, data[1:]) != data[0]:
-            c.crc_error += 1
-            self._refuse("crc_error", name, timestamp_us, f"{name} E2E CRC mismatch")
-            return None
-        raw = layout.unpack(data)
-        for sig, v in zip(layout.signals, raw, strict=True):
-            if not sig.raw_min <= v <= sig.raw_max:
-                c.out_of_range += 1
-                self._refuse(
-                    "out_of_range",
-                    name,
-                    timestamp_us,
-                    f"{name}.{sig.name} raw {v}: allowed [{sig.raw_min}, {sig.raw_max}]",
-                )
+        # the same payload again: its CRC and ranges passed before
+        raw = layout.checked.get(data) if type(data) is bytes else None
+        if raw is None:
+            crc = layout.e2e_seed
+            table = _CRC8_TABLE
+            for b in data[1:]:
+                crc = table[crc ^ b]
+            if crc ^ CRC8_XOR_OUT != data[0]:
+                c.crc_error += 1
+                self._refuse("crc_error", name, timestamp_us, f"{name} E2E CRC mismatch")
                 return None
+            word = int.from_bytes(data, "little")
+            values_in_order = []
+            for i, (start, mask, sign, span, lo, hi) in enumerate(layout.bits):
+                v = (word >> start) & mask
+                if v & sign:  # sign is 0 for an unsigned signal
+                    v -= span
+                if not lo <= v <= hi:
+                    sig = layout.signals[i]
+                    c.out_of_range += 1
+                    self._refuse(
+                        "out_of_range",
+                        name,
+                        timestamp_us,
+                        f"{name}.{sig.name} raw {v}: allowed [{sig.raw_min}, {sig.raw_max}]",
+                    )
+                    return None
+                values_in_order.append(v)
+            raw = tuple(values_in_order)
+            if type(data) is bytes:
+                layout.remember_checked(data, raw)
         ctr = data[1] & 0x0F
         last = self._last.get(arbitration_id)
         lost = 0
@@ -661,14 +759,8 @@ class CanReceiver:
                 c.lost_frames += lost
         self._last[arbitration_id] = (ctr, timestamp_us, bytes(data))
         c.frames_ok += 1
-        decoded = DecodedCanFrame(
-            timestamp_us,
-            name,
-            arbitration_id,
-            ctr,
-            dict(zip(layout.signal_names, raw, strict=True)),
-            lost,
-        )
+        values = dict(zip(layout.signal_names, raw, strict=True))
+        decoded = DecodedCanFrame(timestamp_us, name, arbitration_id, ctr, values, lost)
         if self._listeners:  # one test when nobody listens: the hot path stays as it was
             for listener in self._listeners:
                 listener(decoded)
@@ -682,10 +774,11 @@ def merge_pwm(
     database = load_database() if db is None else db
     if len(previous) != PWM_CHANNELS:
         raise EncodeError(f"{len(previous)} pulse widths given: exactly {PWM_CHANNELS} allowed")
+    entry = database.pwm_channels.get(frame.name)
+    if entry is None:
+        raise EncodeError(f"{frame.name} is not a PWM frame: expected one of PWM_CMD_0..4")
     out = list(previous)
-    for layout, chans in database.pwm_messages:
-        if layout.name == frame.name:
-            for name, ch in zip(layout.signal_names, chans, strict=True):
-                out[ch] = frame.raw[name]
-            return tuple(out)
-    raise EncodeError(f"{frame.name} is not a PWM frame: expected one of PWM_CMD_0..4")
+    raw = frame.raw
+    for name, ch in entry:
+        out[ch] = raw[name]
+    return tuple(out)

@@ -1,7 +1,9 @@
 """MAVLink 2 codec of the Jetson ↔ STM32 UART: signed encoder and a counting receiver.
 
 No I/O: :class:`MavlinkEncoder` turns typed records (:mod:`protocols.mavlink_messages`)
-into frame bytes through pymavlink's ``MAVLink(file)`` with an in-memory write collector;
+into frame bytes with :func:`pack_frame`, from pymavlink's struct layouts but without its
+per-frame objects (byte for byte pymavlink's own frames, checked for every message of the
+dialect in ``tests/protocols/test_mavlink_pack.py``);
 :class:`MavlinkReceiver` takes byte chunks (``feed(bytes) -> list[Received]``) and returns
 the frames that passed every check, dropping and counting the others by kind.
 
@@ -32,11 +34,15 @@ bytes cannot swallow that frame: both are delivered and the overlap is counted.
 
 from __future__ import annotations
 
+import binascii
 import hashlib
+import operator
 import struct
+from collections import namedtuple
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field, fields, replace
 from enum import StrEnum
+from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -161,16 +167,116 @@ def frame_signature(key: bytes, signed_span: bytes) -> bytes:
     return hashlib.sha256(key + signed_span).digest()[:6]
 
 
-class _WriteCollector:
-    """The ``file`` pymavlink writes to: keeps the last frame instead of doing I/O."""
+# CRC-16/MCRF4XX (X.25: reflected poly 0x1021, init 0xFFFF) is the bit reverse of
+# CRC-16/CCITT (binascii.crc_hqx, poly 0x1021 MSB first) over the bit-reversed bytes, with
+# the bit-reversed initial value (0xFFFF again): the C routine does the work.
+_REV8 = bytes(int(f"{i:08b}"[::-1], 2) for i in range(256))  # each byte's bits reversed
 
-    __slots__ = ("last",)
 
-    def __init__(self) -> None:
-        self.last = b""
+def crc16_mcrf4xx(data: bytes | bytearray, crc: int = 0xFFFF) -> int:
+    """CRC-16/MCRF4XX of ``data`` from state ``crc`` (MAVLink's X.25 checksum)."""
+    rev = _REV8
+    r = binascii.crc_hqx(data.translate(rev), (rev[crc & 0xFF] << 8) | rev[crc >> 8])
+    return (rev[r & 0xFF] << 8) | rev[r >> 8]
 
-    def write(self, data: bytes) -> None:
-        self.last = bytes(data)
+
+_HEADER = struct.Struct("<BBBBBBBHB")  # magic, len, incompat, compat, seq, sys, comp, id
+_CRC = struct.Struct("<H")
+_LINK_TS = struct.Struct("<BQ")  # link id, then the 48-bit timestamp in the low 6 bytes
+
+
+@dataclass(frozen=True, slots=True)
+class WireLayout:
+    """How pymavlink packs one message class: the struct of its payload and, per wire
+    field (size order), where its struct items come from."""
+
+    msg_id: int
+    crc_extra: bytes  # CRC_EXTRA as the byte the checksum runs over last
+    payload: struct.Struct
+    # per wire field: (attribute, items): items 0 a scalar, n > 0 an array of n items, -1
+    # a char array (pymavlink packs its raw bytes, ``_<name>_raw``)
+    fields: tuple[tuple[str, int], ...]
+    # every struct item at once, for a message with no array (None: walk ``fields``)
+    scalars: Callable[[object], tuple[object, ...]] | None = None
+
+    @classmethod
+    def of(cls, mav_class: type[mavlink2.MAVLink_message]) -> WireLayout:
+        """The layout of ``mav_class`` (cached)."""
+        layout = _LAYOUTS.get(mav_class)
+        if layout is None:
+            types = dict(zip(mav_class.fieldnames, mav_class.fieldtypes, strict=True))
+            fields = []
+            for name, n in zip(mav_class.ordered_fieldnames, mav_class.array_lengths, strict=True):
+                if n and types[name] == "char":
+                    fields.append((f"_{name}_raw", -1))
+                else:
+                    fields.append((name, n))
+            names = [name for name, n in fields if n <= 0]
+            scalars = None
+            if len(names) == len(fields):  # no array: one attrgetter gets every item
+                get = operator.attrgetter(*names)
+                scalars = get if len(names) > 1 else (lambda m, g=get: (g(m),))
+            layout = cls(
+                int(mav_class.id),
+                bytes((int(mav_class.crc_extra),)),
+                mav_class.unpacker,
+                tuple(fields),
+                scalars,
+            )
+            _LAYOUTS[mav_class] = layout
+        return layout
+
+    def payload_of(self, msg: mavlink2.MAVLink_message) -> bytes:
+        """The full (untrimmed) payload of ``msg``, as its ``pack`` builds it."""
+        if self.scalars is not None:
+            return self.payload.pack(*self.scalars(msg))
+        values: list[object] = []
+        for name, n in self.fields:
+            v = getattr(msg, name)
+            if n > 0:
+                for i in range(n):
+                    values.append(v[i])
+            else:
+                values.append(v)
+        return self.payload.pack(*values)
+
+
+_LAYOUTS: dict[type[mavlink2.MAVLink_message], WireLayout] = {}
+
+
+def pack_frame(
+    msg: mavlink2.MAVLink_message,
+    seq: int,
+    system_id: int,
+    component_id: int,
+    signature: tuple[bytes, int, int] | None = None,
+) -> bytes:
+    """The MAVLink 2 frame of ``msg``, byte for byte what pymavlink's ``MAVLink.send``
+    writes: payload trailing zeros trimmed (at least one byte kept), X.25 checksum with
+    CRC_EXTRA, and with ``signature`` = (key, link id, timestamp [10 µs]) the signature
+    block. No pymavlink objects are built on the way."""
+    layout = WireLayout.of(type(msg))
+    full = layout.payload_of(msg)
+    payload = full.rstrip(b"\x00") or full[:1]
+    msg_id = layout.msg_id
+    header = _HEADER.pack(
+        MAGIC_V2,
+        len(payload),
+        IFLAG_SIGNED if signature is not None else 0,
+        0,
+        seq,
+        system_id,
+        component_id,
+        msg_id & 0xFFFF,
+        msg_id >> 16,
+    )
+    body = header + payload
+    frame = body + _CRC.pack(crc16_mcrf4xx(body[1:] + layout.crc_extra))
+    if signature is None:
+        return frame
+    key, link_id, timestamp = signature
+    frame += _LINK_TS.pack(link_id, timestamp)[:7]
+    return frame + hashlib.sha256(key + frame).digest()[:6]
 
 
 class MavlinkEncoder:
@@ -207,18 +313,16 @@ class MavlinkEncoder:
         # counted per message, instead of raising (a firmware's telemetry never crashes it)
         self._saturate = saturate
         self.saturated: dict[str, int] = {}
-        self._out = _WriteCollector()
-        self._mav = mavlink2.MAVLink(self._out, srcSystem=system_id, srcComponent=component_id)
+        self._system_id, self._component_id = system_id, component_id
+        self._seq = 0  # of the next frame
         self._clock: SigningClock | None = None
         if signing is not None:
             self._clock = SigningClock(signing.initial_timestamp) if clock is None else clock
-            self._mav.signing.secret_key = signing.key
-            self._mav.signing.link_id = signing.link_id
 
     @property
     def seq(self) -> int:
         """Sequence number the next frame will carry."""
-        return int(self._mav.seq)
+        return self._seq
 
     @property
     def clock(self) -> SigningClock | None:
@@ -254,16 +358,18 @@ class MavlinkEncoder:
             elif problem is not None:
                 raise EncodeError(str(problem))
         do_sign = self.is_signed(record) if sign is None else sign
+        signature: tuple[bytes, int, int] | None = None
         if do_sign:
-            if self._clock is None:
+            if self._clock is None or self._signing is None:
                 raise EncodeError(f"{record.msg_name()} must be signed: no SigningConfig given")
             try:
-                self._mav.signing.timestamp = self._clock.next(t_us)
+                timestamp = self._clock.next(t_us)
             except ProtocolError as err:
                 raise EncodeError(str(err)) from err
-        self._mav.signing.sign_outgoing = do_sign
-        self._mav.send(mav_msg)
-        return self._out.last
+            signature = (self._signing.key, self._signing.link_id, timestamp)
+        frame = pack_frame(mav_msg, self._seq, self._system_id, self._component_id, signature)
+        self._seq = (self._seq + 1) % 256
+        return frame
 
     def _saturated(self, record: MavMessage, problem: FieldProblem) -> MavMessage:
         """``record`` with every float field beyond its limit set to the limit (NaN to 0),
@@ -354,8 +460,8 @@ class MavlinkRxCounters:
 
 
 def _crc16(data: bytes) -> int:
-    """CRC-16/MCRF4XX (X.25) of MAVLink, through pymavlink's fast or pure implementation."""
-    return int(mavlink2.x25crc(data).crc)
+    """CRC-16/MCRF4XX (X.25) of MAVLink (pymavlink's ``x25crc(data).crc``)."""
+    return crc16_mcrf4xx(data)
 
 
 @dataclass(frozen=True, slots=True)
@@ -370,6 +476,10 @@ class _Spec:
     # (index in the unpacked wire tuple, element count) of each constructor argument
     args: tuple[tuple[int, int], ...] = field(init=False)
 
+    # the fields as attributes (what ``record.from_mavlink`` reads) without pymavlink's
+    # message object, for a message with no char field (None: decode() builds the object)
+    attrs: Any = field(init=False)
+
     def __post_init__(self) -> None:
         object.__setattr__(self, "extra_byte", bytes((self.crc_extra,)))
         # pymavlink's layout: the wire carries fields sorted by size (``orders`` maps an
@@ -379,6 +489,24 @@ class _Spec:
         for order in self.mav_class.orders:
             args.append((sum(lengths[:order]), lengths[order]))
         object.__setattr__(self, "args", tuple(args))
+        cls = self.mav_class
+        plain = "char" not in cls.fieldtypes
+        attrs = namedtuple(f"{cls.msgname}_fields", cls.fieldnames) if plain else None
+        object.__setattr__(self, "attrs", attrs)
+
+    def decode_fields(self, payload: bytes) -> object:
+        """The decoded fields of a checked payload as attributes named as pymavlink's
+        message object's, with the same values (:meth:`decode`'s object for a message with
+        a char field)."""
+        if self.attrs is None:
+            return self.decode(payload)
+        if len(payload) < self.max_len:
+            payload += bytes(self.max_len - len(payload))
+        t = self.mav_class.unpacker.unpack(payload)
+        values: list[object] = []
+        for tip, n in self.args:
+            values.append(list(t[tip : tip + n]) if n > 1 else t[tip])
+        return self.attrs._make(values)
 
     def decode(self, payload: bytes) -> mavlink2.MAVLink_message:
         """The pymavlink message of a checked payload, as pymavlink's ``decode`` builds it
@@ -687,7 +815,7 @@ class MavlinkReceiver:
             self._c.seq_lost += (seq - prev - 1) & 0xFF
         self._last_seq[skey] = seq
         try:
-            decoded = spec.decode(frame[HEADER_LEN : HEADER_LEN + frame[1]])
+            decoded: Any = spec.decode_fields(frame[HEADER_LEN : HEADER_LEN + frame[1]])
         except (struct.error, TypeError, ValueError):
             self._drop("out_of_range", f"{name} payload did not decode", name)  # cannot happen
             return None

@@ -13,9 +13,10 @@ value sent (relative rounding ≤ 2⁻²⁴ ≈ 6e-8; at 1000 m that is ≤ 3.1e
 from __future__ import annotations
 
 import math
+import operator
 import struct
 from dataclasses import dataclass, fields
-from typing import ClassVar, Literal, Self
+from typing import Any, ClassVar, Literal, Self
 
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -140,8 +141,17 @@ class MavMessage:
         if mav is None:
             mav = self.to_mavlink()
         cls = self.MAV_CLASS
+        if _representable_at_once(cls, mav):
+            return
         for name, ftype, int_range in _wire_checks(cls):
             value = getattr(mav, name)
+            # the usual value passes at once (an exact int or float in range); anything else
+            # (bool, list, NaN, a subclass, out of range) is looked at closely below
+            if int_range is not None:
+                if type(value) is int and int_range[0] <= value <= int_range[1]:
+                    continue
+            elif type(value) is float and -FLOAT32_MAX <= value <= FLOAT32_MAX:
+                continue
             values = value if isinstance(value, list) else (value,)
             if int_range is not None:
                 lo, hi = int_range
@@ -182,6 +192,51 @@ def _wire_checks(mav_class: type[mavlink2.MAVLink_message]) -> WireChecks:
         )
         _WIRE_CHECKS[mav_class] = checks
     return checks
+
+
+# per pymavlink class: (getter of its float fields, getter of its int fields, their lows,
+# their highs); a getter returns a tuple
+_AT_ONCE: dict[type[mavlink2.MAVLink_message], tuple[Any, Any, tuple[int, ...], tuple[int, ...]]]
+_AT_ONCE = {}
+_FLOAT_ONLY = frozenset({float})
+_INT_ONLY = frozenset({int})
+
+
+def _tuple_getter(names: list[str]) -> Any:
+    if not names:
+        return lambda _m: ()
+    get = operator.attrgetter(*names)
+    return get if len(names) > 1 else (lambda m: (get(m),))
+
+
+def _representable_at_once(cls: type[mavlink2.MAVLink_message], mav: Any) -> bool:
+    """True when every checked field is an exact float within ±FLOAT32_MAX (NaN and ±inf
+    pass the full check too) or an exact int within its range, tested with C-level calls;
+    False means: look at each field (the full check decides, and names the field)."""
+    spec = _AT_ONCE.get(cls)
+    if spec is None:
+        checks = _wire_checks(cls)
+        floats = [name for name, _, r in checks if r is None]
+        ints = [(name, r) for name, _, r in checks if r is not None]
+        spec = (
+            _tuple_getter(floats),
+            _tuple_getter([name for name, _ in ints]),
+            tuple(r[0] for _, r in ints),
+            tuple(r[1] for _, r in ints),
+        )
+        _AT_ONCE[cls] = spec
+    get_floats, get_ints, lows, highs = spec
+    fv = get_floats(mav)
+    if fv and not (
+        set(map(type, fv)) <= _FLOAT_ONLY and min(fv) >= -FLOAT32_MAX and max(fv) <= FLOAT32_MAX
+    ):
+        return False
+    iv = get_ints(mav)
+    return not iv or (
+        set(map(type, iv)) <= _INT_ONLY
+        and all(map(operator.le, lows, iv))
+        and all(map(operator.le, iv, highs))
+    )
 
 
 def f32(value: float) -> float:

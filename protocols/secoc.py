@@ -68,11 +68,12 @@ def _check_key(key: bytes) -> None:
 
 def pwm_mac(key: bytes, data_id: int, fv: int, frames: Iterable[tuple[int, bytes]]) -> int:
     """The 32-bit MAC of a tick's authenticated ``frames`` ((id, payload), id order)."""
-    h = hmac.new(key, data_id.to_bytes(2, "little") + fv.to_bytes(FV_BYTES, "little"), "sha256")
+    parts = [data_id.to_bytes(2, "little"), fv.to_bytes(FV_BYTES, "little")]
     for fid, data in frames:
-        h.update(fid.to_bytes(2, "little"))
-        h.update(data)
-    return int.from_bytes(h.digest()[:MAC_BYTES], "little")
+        parts.append(fid.to_bytes(2, "little"))
+        parts.append(data)
+    # one-shot HMAC over the joined input: the same MAC as updating an hmac object
+    return int.from_bytes(hmac.digest(key, b"".join(parts), "sha256")[:MAC_BYTES], "little")
 
 
 def rebuild_freshness(truncated: int, near: int) -> int:

@@ -44,6 +44,16 @@ def _check_time(t_us: int) -> None:
 
 
 def _check_substeps(t0_us: int, h_us: int, n: int) -> None:
+    if (
+        type(t0_us) is int
+        and type(h_us) is int
+        and type(n) is int
+        and t0_us >= 0
+        and h_us > 0
+        and not h_us % 2
+        and n >= 0
+    ):
+        return  # the usual call, checked at once
     if isinstance(t0_us, bool) or not isinstance(t0_us, int) or t0_us < 0:
         raise PlantInputError("t0_us", t0_us, "an integer time ≥ 0 [µs]")
     if isinstance(h_us, bool) or not isinstance(h_us, int) or h_us <= 0 or h_us % 2:

@@ -143,6 +143,8 @@ class Plant:
         )
 
     def _substeps(self, duration_us: int) -> int:
+        if type(duration_us) is int and duration_us > 0 and not duration_us % self.substep_us:
+            return duration_us // self.substep_us  # the usual call, checked at once
         if (
             isinstance(duration_us, bool)
             or not isinstance(duration_us, int)
@@ -169,9 +171,15 @@ class Plant:
     def step(self, tau_u: float, tau_w: float, tau_r: float, duration_us: int) -> PlantState:
         """Hold τ = (τu [N], τw [N], τr [N·m]) for ``duration_us``; return the new state."""
         n = self._substeps(duration_us)
-        for name, v in (("tau_u", tau_u), ("tau_w", tau_w), ("tau_r", tau_r)):
-            if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v):
-                raise PlantInputError(name, v, "a finite number")
+        if not (
+            type(tau_u) is float
+            and type(tau_w) is float
+            and type(tau_r) is float
+            and math.isfinite(tau_u + tau_w + tau_r)
+        ):  # anything but three finite floats is looked at one by one
+            for name, v in (("tau_u", tau_u), ("tau_w", tau_w), ("tau_r", tau_r)):
+                if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v):
+                    raise PlantInputError(name, v, "a finite number")
         tau: Tau = (float(tau_u), float(tau_w), float(tau_r))
         return self._advance([tau] * n, n)
 

@@ -1005,8 +1005,7 @@ class FirmwareApp:
         return fid, data
 
     def _outputs(self, now: int, result: TickResult | None) -> None:
-        for ch, p in enumerate(self.pulses):
-            self.pwm.write(ch, p)
+        self.pwm.write_all(self.pulses)
         self.pwm.push()
         commands = self.can_tx.pwm_frames(self.pulses)  # authenticated by PWM_AUTH below
         for fid, data in commands:

@@ -380,18 +380,61 @@ def edge_q(value: float, frac: int, counters: list[int] | None = None) -> int:
     return r if scaled >= 0 else -r
 
 
+def _edges(
+    values: tuple[float, ...],
+    layout: tuple[struct.Struct, tuple[int, ...]],
+    counters: list[int] | None,
+) -> list[int]:
+    """:func:`edge_q` of each value with its format's scale (``layout``: the float32 struct
+    of the values, and 2^frac of each), all rounded to float32 in one struct call."""
+    f32s, scales = layout
+    try:
+        fs = f32s.unpack(f32s.pack(*values))
+    except OverflowError:  # beyond the float32 range: edge_q says ±inf, one by one
+        return [
+            edge_q(v, s.bit_length() - 1, counters) for v, s in zip(values, scales, strict=True)
+        ]
+    out = []
+    isnan = math.isnan
+    for v, scale in zip(fs, scales, strict=True):
+        if isnan(v):
+            if counters is not None:
+                count_event(counters, Sat.INPUT)
+            out.append(0)
+            continue
+        scaled = v * scale  # exact in float64: a float32 times a power of two
+        if scaled >= 2147483647.5 or scaled < -2147483648.5:
+            if counters is not None:
+                count_event(counters, Sat.INPUT)
+            out.append(INT32_MAX if scaled > 0 else INT32_MIN)
+            continue
+        r = math.floor(abs(scaled) + 0.5)  # exact: |scaled| < 2^31 has a 24-bit mantissa
+        out.append(r if scaled >= 0 else -r)
+    return out
+
+
+_MEAS_EDGE = (
+    struct.Struct("<7f"),
+    tuple(1 << f for f in (POS_FRAC, POS_FRAC, POS_FRAC, ANGLE_FRAC, VEL_FRAC, VEL_FRAC, VEL_FRAC)),
+)
+_REF_EDGE = (
+    struct.Struct("<10f"),
+    tuple(
+        1 << f
+        for f in (
+            POS_FRAC, POS_FRAC, POS_FRAC, ANGLE_FRAC, VEL_FRAC, VEL_FRAC, VEL_FRAC,
+            DOT_FRAC, DOT_FRAC, DOT_FRAC,
+        )
+    ),
+)  # fmt: skip
+
+
 def measurement_q(m: Measurement, counters: list[int] | None = None) -> MeasurementQ:
     """One tick's measurements in the firmware's formats (see :func:`edge_q`)."""
-    return MeasurementQ(
-        t_us=m.t_us,
-        x=edge_q(m.x, POS_FRAC, counters),
-        y=edge_q(m.y, POS_FRAC, counters),
-        z=edge_q(m.z, POS_FRAC, counters),
-        yaw=edge_q(m.yaw, ANGLE_FRAC, counters),
-        u=edge_q(m.u, VEL_FRAC, counters),
-        r=edge_q(m.r, VEL_FRAC, counters),
-        w=edge_q(m.w, VEL_FRAC, counters),
+    x, y, z, yaw, u, r, w = _edges(
+        (m.x, m.y, m.z, m.yaw, m.u, m.r, m.w), _MEAS_EDGE, counters
     )
+    return MeasurementQ(t_us=m.t_us, x=x, y=y, z=z, yaw=yaw, u=u, r=r, w=w)
 
 
 def reference_q(r: Reference, counters: list[int] | None = None) -> ReferenceQ:
@@ -400,19 +443,13 @@ def reference_q(r: Reference, counters: list[int] | None = None) -> ReferenceQ:
     u_ref, w_ref and the derivatives are taken from the record as the planner computed
     them (the golden model does the same).
     """
-    return ReferenceQ(
-        t_us=r.t_us,
-        x=edge_q(r.x, POS_FRAC, counters),
-        y=edge_q(r.y, POS_FRAC, counters),
-        z=edge_q(r.z, POS_FRAC, counters),
-        theta=edge_q(r.theta, ANGLE_FRAC, counters),
-        u=edge_q(r.u, VEL_FRAC, counters),
-        r=edge_q(r.r, VEL_FRAC, counters),
-        w=edge_q(r.w, VEL_FRAC, counters),
-        u_dot=edge_q(r.u_dot, DOT_FRAC, counters),
-        r_dot=edge_q(r.r_dot, DOT_FRAC, counters),
-        w_dot=edge_q(r.w_dot, DOT_FRAC, counters),
+    x, y, z, theta, u, rr, w, u_dot, r_dot, w_dot = _edges(
+        (r.x, r.y, r.z, r.theta, r.u, r.r, r.w, r.u_dot, r.r_dot, r.w_dot), _REF_EDGE, counters
     )
+    return ReferenceQ(
+        t_us=r.t_us, x=x, y=y, z=z, theta=theta, u=u, r=rr, w=w,
+        u_dot=u_dot, r_dot=r_dot, w_dot=w_dot,
+    )  # fmt: skip
 
 
 def _fq(q: int, frac: int) -> float:
@@ -466,40 +503,45 @@ def output_from_q(o: ControlOutputQ, s_line: int) -> ControlOutput:
 
     z1u is reported on the same line as s: s + wrap(z1u − s).
     """
-    P, A, V, D = POS_FRAC, ANGLE_FRAC, VEL_FRAC, DOT_FRAC
+    # q / 2^frac (as _fq), the powers of two taken once
+    P, A, V, D = _ONE[POS_FRAC], _ONE[ANGLE_FRAC], _ONE[VEL_FRAC], _ONE[DOT_FRAC]
+    F, M = _ONE[FORCE_FRAC], _ONE[MOMENT_FRAC]
     return ControlOutput(
         t_us=o.t_us,
-        tau_u=_fq(o.tau_u, FORCE_FRAC),
-        tau_w=_fq(o.tau_w, FORCE_FRAC),
-        tau_r=_fq(o.tau_r, MOMENT_FRAC),
-        tau_u_cmd=_fq(o.tau_u_cmd, FORCE_FRAC),
-        tau_w_cmd=_fq(o.tau_w_cmd, FORCE_FRAC),
-        tau_r_cmd=_fq(o.tau_r_cmd, MOMENT_FRAC),
-        x_e=_fq(o.x_e, P),
-        y_e=_fq(o.y_e, P),
-        z_e=_fq(o.z_e, P),
-        theta_e=_fq(o.theta_e, A),
-        x_bar=_fq(o.x_bar, P),
-        u_d=_fq(o.u_d, V),
-        r_d=_fq(o.r_d, V),
-        w_d=_fq(o.w_d, V),
-        u_d_dot=_fq(o.u_d_dot, D),
-        r_d_dot=_fq(o.r_d_dot, D),
-        w_d_dot=_fq(o.w_d_dot, D),
-        td_u_v1=_fq(o.td_u_v1, V),
-        td_r_v1=_fq(o.td_r_v1, V),
-        z1u=_fq(unwrap_mod32(o.z1u, s_line), P),
-        z2u=_fq(o.z2u, V),
-        z3u=_fq(o.z3u, D),
-        z1r=_fq(o.z1r, A),
-        z2r=_fq(o.z2r, V),
-        z3r=_fq(o.z3r, D),
-        z1w=_fq(o.z1w, P),
-        z2w=_fq(o.z2w, V),
-        z3w=_fq(o.z3w, D),
-        theta=_fq(o.theta, A),
-        s=_fq(s_line, P),
+        tau_u=o.tau_u / F,
+        tau_w=o.tau_w / F,
+        tau_r=o.tau_r / M,
+        tau_u_cmd=o.tau_u_cmd / F,
+        tau_w_cmd=o.tau_w_cmd / F,
+        tau_r_cmd=o.tau_r_cmd / M,
+        x_e=o.x_e / P,
+        y_e=o.y_e / P,
+        z_e=o.z_e / P,
+        theta_e=o.theta_e / A,
+        x_bar=o.x_bar / P,
+        u_d=o.u_d / V,
+        r_d=o.r_d / V,
+        w_d=o.w_d / V,
+        u_d_dot=o.u_d_dot / D,
+        r_d_dot=o.r_d_dot / D,
+        w_d_dot=o.w_d_dot / D,
+        td_u_v1=o.td_u_v1 / V,
+        td_r_v1=o.td_r_v1 / V,
+        z1u=(s_line + wrap32(o.z1u - s_line)) / P,  # unwrap_mod32(o.z1u, s_line)
+        z2u=o.z2u / V,
+        z3u=o.z3u / D,
+        z1r=o.z1r / A,
+        z2r=o.z2r / V,
+        z3r=o.z3r / D,
+        z1w=o.z1w / P,
+        z2w=o.z2w / V,
+        z3w=o.z3w / D,
+        theta=o.theta / A,
+        s=s_line / P,
     )
+
+
+_ONE = {f: 1 << f for f in range(32)}  # 2^frac of each Q format, as the int _fq divides by
 
 
 def wrench_from_q(tau_u: int, tau_w: int, tau_r: int) -> Wrench:

@@ -47,6 +47,7 @@ from firmware_py.stm32.qmath import (
     q_mul,
     rshift_round,
     sat_clamp,
+    sat_round32,
     sin_cos_rad_q,
     tanh_q,
     wrap32,
@@ -209,9 +210,8 @@ class ControlOutputQ:
     sat: tuple[int, ...]  # saturation counters after this tick (index: Sat)
 
 
-def _sat_round(acc: int, shift: int, counters: list[int], index: int) -> int:
-    """int64 accumulator → int32: rounded shift, counted clamp (C: ``__SSAT`` + count)."""
-    return sat_clamp(rshift_round(acc, shift), INT32_MIN, INT32_MAX, counters, index)
+# int64 accumulator → int32: rounded shift, counted clamp (C: ``__SSAT`` + count)
+_sat_round = sat_round32
 
 
 def _sat(x: int, counters: list[int], index: int) -> int:

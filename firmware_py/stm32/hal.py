@@ -84,6 +84,11 @@ class PwmOutput(ABC):
     def push(self) -> None:
         """Commit every staged channel at once."""
 
+    def write_all(self, pulses_us: Sequence[int]) -> None:
+        """Stage channels 0.. ``len(pulses_us)`` − 1 in order (as ``write`` each)."""
+        for channel, pulse_us in enumerate(pulses_us):
+            self.write(channel, pulse_us)
+
 
 class Hal:
     """The boundaries of the STM32, handed to the firmware app as one bundle (``nv``: its

@@ -125,6 +125,11 @@ def wrap_raw(d: int, modulus: int) -> int:
 
 def _dist2(a: tuple[int, ...], b: tuple[int, ...], modulus: int) -> int:
     total = 0
+    if modulus == 0:  # no wrap: the plain squared distance
+        for ai, bi in zip(a, b, strict=True):
+            d = ai - bi
+            total += d * d
+        return total
     for ai, bi in zip(a, b, strict=True):
         d = wrap_raw(ai - bi, modulus)
         total += d * d

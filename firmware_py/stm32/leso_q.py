@@ -26,6 +26,7 @@ from firmware_py.stm32.qmath import (
     q_mac,
     rshift_round,
     sat_clamp,
+    sat_round32,
     wrap32,
     wrap_pi_q,
 )
@@ -65,9 +66,8 @@ def leso_init_q(y: int) -> LesoStateQ:
     return LesoStateQ(z1=y, z2=0, z3=0)
 
 
-def _sat_round(acc: int, shift: int, counters: list[int], index: int) -> int:
-    """int64 accumulator → int32: rounded shift, counted clamp (C: ``__SSAT`` + count)."""
-    return sat_clamp(rshift_round(acc, shift), INT32_MIN, INT32_MAX, counters, index)
+# int64 accumulator → int32: rounded shift, counted clamp (C: ``__SSAT`` + count)
+_sat_round = sat_round32
 
 
 def innovation_q(p: LesoParamsQ, z1: int, y: int, counters: list[int], index: int) -> int:

@@ -716,6 +716,23 @@ def count_event(counters: list[int], index: int) -> None:
         counters[index] = c + 1
 
 
+def sat_round32(acc: int, shift: int, counters: list[int], index: int) -> int:
+    """An int64 accumulator to int32: ``sat_clamp(rshift_round(acc, shift), INT32_MIN,
+    INT32_MAX, counters, index)`` in one call (C: the rounded shift, ``__SSAT`` and the
+    count). ``shift`` in 0..63; the same results, counts and errors as the two calls."""
+    try:
+        x = (acc + _HALF[shift]) >> shift
+    except KeyError:
+        raise _format_error("n", shift, f"an int in 0..{MAX_SHIFT}") from None
+    if x > 2147483647:
+        count_event(counters, index)
+        return 2147483647
+    if x < -2147483648:
+        count_event(counters, index)
+        return -2147483648
+    return x
+
+
 def sat_clamp(x: int, lo: int, hi: int, counters: list[int], index: int) -> int:
     """Clamp ``x`` to [lo, hi]; when it clamps, increment ``counters[index]`` (sticky).
 

@@ -13,7 +13,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from firmware_py.stm32.qformats import DOT_FRAC, VEL_FRAC
-from firmware_py.stm32.qmath import INT32_MAX, INT32_MIN, isqrt_u64, q_mac, rshift_round, sat_clamp
+from firmware_py.stm32.qmath import (
+    INT32_MAX,
+    INT32_MIN,
+    isqrt_u64,
+    q_mac,
+    rshift_round,
+    sat_clamp,
+    sat_round32,
+)
 
 _SHIFT_Y = 31 + DOT_FRAC - VEL_FRAC  # h0 (Q0.31) · x2 (Q21) = Q52 → y in Q26: shift 26
 _SHIFT_V1 = 31 + DOT_FRAC - VEL_FRAC  # h (Q0.31) · v2 (Q21) = Q52, v1 << 26 is Q52
@@ -51,9 +59,8 @@ def td_init_q(v: int) -> TdStateQ:
     return TdStateQ(v1=v, v2=0)
 
 
-def _sat_round(acc: int, shift: int, counters: list[int], index: int) -> int:
-    """int64 accumulator → int32: rounded shift, counted clamp (C: ``__SSAT`` + count)."""
-    return sat_clamp(rshift_round(acc, shift), INT32_MIN, INT32_MAX, counters, index)
+# int64 accumulator → int32: rounded shift, counted clamp (C: ``__SSAT`` + count)
+_sat_round = sat_round32
 
 
 def fhan_q(p: TdParamsQ, x1: int, x2: int, counters: list[int], index: int) -> int:

@@ -117,8 +117,8 @@ class LockstepRig:
     reports: list[TickReport] = field(default_factory=list)
     compute_us: list[float] = field(default_factory=list)
     gcs: GcsEndpoint | None = None
-    decoded_mavlink: list[dict[str, Any]] = field(default_factory=list)  # this tick's
-    decoded_can: list[dict[str, Any]] = field(default_factory=list)
+    decoded_mavlink: list[dict[str, Any] | str] = field(default_factory=list)  # this tick's
+    decoded_can: list[dict[str, Any] | str] = field(default_factory=list)
     faults: FaultRuntime | None = None  # the run's faults (None: it has none)
     tlog: TlogWriter | None = None  # the recording's MAVLink log, while recording
     laws: LawLog = field(default_factory=LawLog)  # every control law the firmware started
@@ -137,8 +137,11 @@ class LockstepRig:
             listen_jetson(self, jetson, self.tlog)
 
 
-def build(cfg: Config) -> LockstepRig:
-    """Pick the emulated ports in virtual time and assemble the rig on them."""
+def build(cfg: Config, *, record: bool = True) -> LockstepRig:
+    """Pick the emulated ports in virtual time and assemble the rig on them.
+
+    ``record=False``: nothing is kept for a recording (the links log no chunks or frames,
+    the firmware's HAL has no taps), so an unrecorded run pays nothing for one."""
     sched = Scheduler()
     clock = sched.clock
     seed, ideal = cfg.seed, cfg.link.ideal
@@ -151,9 +154,15 @@ def build(cfg: Config) -> LockstepRig:
         seed=seed * 8 + 6,
         ideal=ideal,
         clock=clock,
+        log_chunks=record,
     )
     bus = EmulatedCanBus(
-        c.bitrate, latency_us=c.latency_us, ideal=ideal, clock=clock, seed=seed * 8 + 7
+        c.bitrate,
+        latency_us=c.latency_us,
+        ideal=ideal,
+        clock=clock,
+        seed=seed * 8 + 7,
+        log_frames=record,
     )
     # a software transmit queue in front of the 3 bxCAN mailboxes: one tick's frames fit
     stm32_can = bus.attach("stm32", rx_fifo_frames=c.rx_fifo_frames, tx_mailboxes=16)
@@ -175,11 +184,13 @@ def build(cfg: Config) -> LockstepRig:
         cfg, assembly.WorldPorts(clock, uart.a, act, imu, depth, gcs, dvl_can=dvl), faults
     )
     io = TickIo()
-    pwm = CapturePwm(io)
+    pwm = CapturePwm(io if record else None)
     stm32_clock = faults.wrap_stm32_clock(clock) if faults is not None else clock
-    app = assembly.build_firmware(
-        cfg, Hal(stm32_clock, TapSerial(uart.b, io), TapCan(stm32_can, io), pwm)
-    )
+    if record:  # the taps keep what crosses the HAL for /stm32/io
+        hal = Hal(stm32_clock, TapSerial(uart.b, io), TapCan(stm32_can, io), pwm)
+    else:
+        hal = Hal(stm32_clock, uart.b, stm32_can, pwm)
+    app = assembly.build_firmware(cfg, hal)
     rig = LockstepRig(
         cfg, sched, uart, bus, world.jetson, app, world.plant_node, io, pwm, world.planner,
         world.nominal, gcs=gcs, faults=faults,
@@ -217,7 +228,8 @@ def run(
 ) -> LockstepResult:
     """Run one lockstep FIL scenario; write the recording into ``out_dir`` if given."""
     scn = cfg
-    fil = build(cfg)
+    recording = out_dir is not None and scn.output.mcap
+    fil = build(cfg, record=recording)
     n_ticks = fil.planner.tick_count
     ts = TimeSeries(n_ticks)
     outputs = LockstepOutputs()
@@ -225,7 +237,7 @@ def run(
     writer: ChannelWriter | None = None  # the recording's channels, on ``rec``
     tlog: TlogWriter | None = None
     candump: CandumpWriter | None = None
-    if out_dir is not None and scn.output.mcap:
+    if out_dir is not None and recording:
         mcap_path = out_dir / "run.mcap"
         tlog_path = out_dir / "run.tlog"
         log_path = out_dir / "run.log"
@@ -272,9 +284,10 @@ def run(
             return  # the tail of the run only lets the last tick's frames finish
         if faults is not None and (reason := faults.abort_message(now)) is not None:
             raise RunAborted(reason)
-        io = fil.io
-        io.t_us, io.uart_in, io.uart_out = now, bytearray(), bytearray()
-        io.can_in, io.can_out, io.pwm = [], [], []
+        if writer is not None:
+            io = fil.io
+            io.t_us, io.uart_in, io.uart_out = now, bytearray(), bytearray()
+            io.can_in, io.can_out, io.pwm = [], [], []
         t0 = time.perf_counter()
         if faults is None or faults.stm32_tick_starts(now):
             report = fil.app.tick()

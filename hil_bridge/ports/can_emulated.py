@@ -25,7 +25,6 @@ accept must fit the queue in a tick.
 from __future__ import annotations
 
 import heapq
-import operator
 from collections import deque
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
@@ -154,6 +153,7 @@ class EmulatedCanNode(CanPort):
         self.name = name
         self.rx_fifo_frames = rx_fifo_frames
         self.tx_mailboxes = tx_mailboxes
+        self._fifo_cache: dict[int, int | None] = {}  # id → the FIFO it enters (None: kept out)
         self.filters = filters
         self.receives = receives
         self.isr_latency_us = isr_latency_us
@@ -171,6 +171,16 @@ class EmulatedCanNode(CanPort):
         self.rx_overruns = 0
         self.rx_filtered = 0
         self.hw_overruns = 0
+
+    @property
+    def filters(self) -> tuple[CanFilter, ...] | None:
+        """The acceptance filters (None: every frame is accepted)."""
+        return self._filters
+
+    @filters.setter
+    def filters(self, filters: tuple[CanFilter, ...] | None) -> None:
+        self._filters = filters
+        self._fifo_cache = {}  # the filters decide again for every id
 
     def set_filters(self, filters: Sequence[tuple[int, int]] | Iterable[CanFilter]) -> None:
         """Configure the acceptance filters (as the firmware does at start-up): frames that
@@ -219,13 +229,21 @@ class EmulatedCanNode(CanPort):
         )
 
     def _fifo_of(self, arbitration_id: int) -> int | None:
-        """The hardware FIFO the first accepting filter feeds, or None when none accepts."""
-        if self.filters is None:
-            return 0
-        for f in self.filters:
-            if f.accepts(arbitration_id):
-                return f.fifo
-        return None
+        """The hardware FIFO the first accepting filter feeds, or None when none accepts
+        (worked out once per id while the filters stay the same)."""
+        cache = self._fifo_cache
+        if arbitration_id in cache:
+            return cache[arbitration_id]
+        fifo: int | None = None
+        if self._filters is None:
+            fifo = 0
+        else:
+            for f in self._filters:
+                if f.accepts(arbitration_id):
+                    fifo = f.fifo
+                    break
+        cache[arbitration_id] = fifo
+        return fifo
 
     def _deliver(self, arrival_ns: int, seq: int, frame: CanFrame) -> None:
         fifo = self._fifo_of(frame.arbitration_id)
@@ -263,8 +281,6 @@ class EmulatedCanNode(CanPort):
 
 
 _INF = 1 << 62
-# Arbitration: the lowest identifier wins; equal identifiers, the one queued first.
-_arbitration_order = operator.attrgetter("arbitration_id", "seq")
 
 
 class EmulatedCanBus:
@@ -485,7 +501,16 @@ class EmulatedCanBus:
                 src.next_ns += src.period_ns
 
     def _start(self, t_arb: int) -> None:
-        win = min((p for p in self._pending if p.enqueue_ns <= t_arb), key=_arbitration_order)
+        # the lowest (identifier, queue order) among the frames queued by t_arb
+        win: _TxRequest | None = None
+        for p in self._pending:
+            if p.enqueue_ns <= t_arb and (
+                win is None
+                or p.arbitration_id < win.arbitration_id
+                or (p.arbitration_id == win.arbitration_id and p.seq < win.seq)
+            ):
+                win = p
+        assert win is not None
         self._pending.remove(win)
         dlc = len(win.data)
         bits = self._frame_bits[dlc]
@@ -517,13 +542,21 @@ class EmulatedCanBus:
             data, delay_ns, copies, applied = apply_faults(self._faults, self._rng, probe)
         arrival = end_ns + self._latency_ns + delay_ns
         if copies:
-            frame = CanFrame(ceil_div(arrival, NS_PER_US), req.arbitration_id, data)
+            aid = req.arbitration_id
+            frame = CanFrame(-(-arrival // NS_PER_US), aid, data)
             sender = req.node
             for node in self._receivers:
                 if node is sender:
                     continue
+                # each copy takes a sequence number, as _deliver's callers always did
+                cache = node._fifo_cache
+                fifo = cache[aid] if aid in cache else node._fifo_of(aid)
+                if fifo is None:
+                    node.rx_filtered += copies
+                    self._seq += copies
+                    continue
                 for _ in range(copies):
-                    node._deliver(arrival, self._seq, frame)
+                    heapq.heappush(node._inflight, (arrival, self._seq, frame, fifo))
                     self._seq += 1
         if self._log_frames:
             self._frames.append(
@@ -532,7 +565,13 @@ class EmulatedCanBus:
 
     # -- transmit -----------------------------------------------------------------------
     def _send(self, node: EmulatedCanNode, arbitration_id: int, data: bytes) -> bool:
-        data = check_frame(arbitration_id, data)
+        if not (
+            type(data) is bytes
+            and type(arbitration_id) is int
+            and 0 <= arbitration_id <= CAN_MAX_STD_ID
+            and len(data) <= CAN_MAX_DLC
+        ):  # the usual frame needs no conversion; check_frame says what is wrong
+            data = check_frame(arbitration_id, data)
         now_ns = self._advance_to_now()
         return self._enqueue(node, arbitration_id, data, now_ns)
 

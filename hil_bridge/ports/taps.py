@@ -141,6 +141,13 @@ class CapturePwm(PwmOutput):
             raise IndexError(f"PWM channel {channel} is not allowed: 0..{len(self.staged) - 1}")
         self.staged[channel] = pulse_us
 
+    def write_all(self, pulses_us: Sequence[int]) -> None:
+        """Stage channels 0.. ``len(pulses_us)`` − 1 at once (refused as ``write`` would)."""
+        n = len(pulses_us)
+        if n > len(self.staged):
+            self.write(len(self.staged), 0)  # raises for the first channel that is not there
+        self.staged[:n] = pulses_us
+
     def push(self) -> None:
         """Commit every staged channel at once."""
         self.committed = tuple(self.staged)

@@ -230,7 +230,8 @@ class EmulatedUartLink:
     # -- receive ------------------------------------------------------------------------
     def receive(self, max_bytes: int = 4096) -> bytes:
         """Return the bytes readable now (arrival ≤ now), at most ``max_bytes``."""
-        int_param("max_bytes", max_bytes, 0)
+        if type(max_bytes) is not int or max_bytes < 0:
+            int_param("max_bytes", max_bytes, 0)
         now_ns = self._now_us() * NS_PER_US
         out: list[bytes] = []
         room = max_bytes

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import importlib
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from typing import Any
 
 from hil_bridge.closing import ClosesOnExit
@@ -59,6 +59,25 @@ class CandumpWriter(ClosesOnExit):
         line = self._line(t_us, self.channel, arbitration_id, data)
         self._file.write(line if line.endswith("\n") else line + "\n")
         self.lines += 1
+
+    def write_frames(self, frames: Iterable[tuple[int, int, bytes]]) -> None:
+        """Append frames ``(t_us, arbitration_id, data)`` seen on the bus, in order: the
+        lines :meth:`write` writes, standard ids formatted here in one go."""
+        out = []
+        channel = self.channel
+        if not channel or any(c.isspace() for c in channel):
+            self._line(0, channel, 0, b"")  # raises: the channel is not allowed
+        line = self._line
+        for t_us, arbitration_id, data in frames:
+            if t_us >= 0 and 0 <= arbitration_id <= 0x7FF and len(data) <= 8:
+                sec, usec = divmod(t_us, 1_000_000)
+                payload = data.hex().upper()
+                out.append(f"({sec}.{usec:06d}) {channel} {arbitration_id:03X}#{payload}\n")
+            else:  # an extended id, or a value candump_line refuses
+                text = line(t_us, channel, arbitration_id, data)
+                out.append(text if text.endswith("\n") else text + "\n")
+        self._file.write("".join(out))
+        self.lines += len(out)
 
     def close(self) -> None:
         """Flush and close the file. Idempotent."""

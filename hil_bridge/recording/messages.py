@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import binascii
 import functools
+import operator
 from collections.abc import Iterable, Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
@@ -48,9 +49,12 @@ def b64(data: bytes) -> str:
 # --- /tick --------------------------------------------------------------------------------
 
 
+_FIRMWARE_VALUES = operator.attrgetter(*_FIRMWARE_NAMES)
+
+
 def control_fields(control: Any) -> dict[str, Any]:
     """The ``firmware`` record of /tick from a ``ControlOutput`` (every field, in order)."""
-    return {name: getattr(control, name) for name in _FIRMWARE_NAMES}
+    return dict(zip(_FIRMWARE_NAMES, _FIRMWARE_VALUES(control), strict=True))
 
 
 def _pose(values: Sequence[float]) -> dict[str, float]:

@@ -33,6 +33,7 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from hil_bridge.errors import RecordingError, RecordingInterrupted
+from hil_bridge.recording.mcap_writer import ChunkedWriter
 
 __all__ = [
     "DEFAULT_CHUNK_SIZE",
@@ -59,7 +60,8 @@ _COMPRESSION = {
 # What a truncated or damaged file can raise while its records are parsed.
 _DAMAGE = (McapError, struct.error, ValueError, zstandard.ZstdError)
 # Compact JSON of a message; built once (json.dumps would build one per call). Stateless.
-_MESSAGE_JSON = json.JSONEncoder(separators=(",", ":"), allow_nan=False)
+MESSAGE_JSON = json.JSONEncoder(separators=(",", ":"), allow_nan=False)
+_MESSAGE_JSON = MESSAGE_JSON
 
 
 class _UnbufferedSink:
@@ -138,11 +140,7 @@ class Recorder:
             self._sink = _UnbufferedSink(path)
         except OSError as exc:
             raise RecordingError(f"cannot create recording {self.path!r}: {exc}") from exc
-        self._writer = Writer(
-            self._sink,  # type: ignore[arg-type]  # duck-typed stream: write/tell/flush
-            chunk_size=chunk_size,
-            compression=_COMPRESSION[compression],
-        )
+        self._writer = ChunkedWriter(self._sink, chunk_size, compression)
         self._writer.start(profile=profile, library=LIBRARY)
         for name, data in (metadata or {}).items():
             self._writer.add_metadata(name, dict(data))
@@ -208,9 +206,27 @@ class Recorder:
         seq = self._sequence[channel_id]
         self._busy = True
         try:
-            self._writer.add_message(
-                channel_id=channel_id, log_time=t_ns, data=data, publish_time=t_ns, sequence=seq
-            )
+            self._writer.add_message(channel_id, t_ns, data, t_ns, seq)
+        finally:
+            self._busy = False
+        self._sequence[channel_id] = seq + 1
+        self.messages_written += 1
+        self._deliver_pending_signal()
+
+    def write_text(self, topic: str, t_ns: int, text: str) -> None:
+        """Add one message given as its JSON text (what :meth:`write` would encode its dict
+        to: :mod:`~hil_bridge.recording.templates` builds it) at ``t_ns`` [ns]."""
+        self._check_open()
+        channel_id = self._channels.get(topic)
+        if channel_id is None:
+            self.write(topic, t_ns, {})  # raises: not registered
+            return
+        if type(t_ns) is not int or t_ns < 0:
+            _check_t_ns(t_ns)
+        seq = self._sequence[channel_id]
+        self._busy = True
+        try:
+            self._writer.add_message(channel_id, t_ns, text.encode("ascii"), t_ns, seq)
         finally:
             self._busy = False
         self._sequence[channel_id] = seq + 1
@@ -224,7 +240,7 @@ class Recorder:
         self._closed = True
         was_busy, self._busy = self._busy, True
         try:
-            self._writer.finish()  # type: ignore[no-untyped-call]
+            self._writer.finish()
         finally:
             self._busy = was_busy
             self._sink.close()

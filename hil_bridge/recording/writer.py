@@ -9,11 +9,11 @@ by the mode with the builders of :mod:`~hil_bridge.recording.messages`.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Protocol
 
-from hil_bridge.recording import channels
+from hil_bridge.recording import channels, templates
 from hil_bridge.recording.events import EventState, Freshness, can_fault_events, firmware_events
 from hil_bridge.recording.foxglove_messages import (
     LESO_FRAME,
@@ -70,6 +70,23 @@ class ChannelWriter:
         self._rec = recorder
         self._limits = limits
         self._events = EventState()
+        # a recorder that takes a message as its JSON text gets the templates' text
+        self._text: Callable[[str, int, str], None] | None = getattr(recorder, "write_text", None)
+
+    def write_text(
+        self, topic: str, t_ns: int, text: str | None, message: Callable[[], Any]
+    ) -> None:
+        """One message as text when the recorder takes text and a template built it, else
+        as the dict ``message()`` builds (the same bytes either way)."""
+        if text is not None and self._text is not None:
+            self._text(topic, t_ns, text)
+        else:
+            self._rec.write(topic, t_ns, message())
+
+    @property
+    def takes_text(self) -> bool:
+        """Whether the recorder takes messages as JSON text (the templates are worth it)."""
+        return self._text is not None
 
     def write(self, topic: str, t_ns: int, message: Mapping[str, Any]) -> None:
         """One message on one of the table's channels (the recorder's ``write``)."""
@@ -82,33 +99,63 @@ class ChannelWriter:
     def tick(self, v: TickView) -> None:
         """/tick, /tf/truth, /tf/reference, /tf/leso (with a control result) and /log."""
         rec, t_ns = self._rec, v.log_t_us * NS_PER_US
-        rec.write(
-            channels.TICK,
-            t_ns,
-            tick_message(
-                v.t_us * 1e-6,
-                v.state,
-                truth=v.truth,
-                reference=v.reference,
-                errors=v.errors,
-                firmware=v.firmware,
-                tau_acting=v.tau_acting,
-                ages_us=v.ages_us,
-                pwm_us=v.pwm_us,
-            ),
-        )
+        text = self._text
+        fw = v.firmware
+        if text is not None:  # the same messages, as text from the templates
+            values = tuple(fw.values()) if tuple(fw) == templates.FIRMWARE_NAMES else None
+            tick_text = (
+                templates.tick(
+                    v.t_us * 1e-6,
+                    v.state,
+                    truth=v.truth,
+                    reference=v.reference,
+                    errors=v.errors,
+                    firmware=values,
+                    tau_acting=v.tau_acting,
+                    ages_us=v.ages_us,
+                    pwm_us=v.pwm_us,
+                )
+                if values is not None or not fw
+                else None
+            )
+        if text is None or tick_text is None:
+            rec.write(
+                channels.TICK,
+                t_ns,
+                tick_message(
+                    v.t_us * 1e-6,
+                    v.state,
+                    truth=v.truth,
+                    reference=v.reference,
+                    errors=v.errors,
+                    firmware=fw,
+                    tau_acting=v.tau_acting,
+                    ages_us=v.ages_us,
+                    pwm_us=v.pwm_us,
+                ),
+            )
+        else:
+            text(channels.TICK, t_ns, tick_text)
         t_k_ns = v.t_us * NS_PER_US
         for topic, frame, pose in (
             (channels.TF_TRUTH, TRUTH_FRAME, v.truth),
             (channels.TF_REFERENCE, REFERENCE_FRAME, v.reference),
         ):
             x, y, z, theta = pose[:4]
-            rec.write(topic, t_ns, frame_transform(t_k_ns, frame, (x, y, z), theta))
-        fw = v.firmware
+            tf = templates.frame_transform(t_k_ns, frame, (x, y, z), theta) if text else None
+            if text is None or tf is None:
+                rec.write(topic, t_ns, frame_transform(t_k_ns, frame, (x, y, z), theta))
+            else:
+                text(topic, t_ns, tf)
         if v.fix_xy is not None and "z1w" in fw and "z1r" in fw:
             # the firmware's view: its position fix, the LESO's depth and yaw
-            leso = frame_transform(t_ns, LESO_FRAME, (*v.fix_xy, fw["z1w"]), fw["z1r"])
-            rec.write(channels.TF_LESO, t_ns, leso)
+            fx, fy = v.fix_xy
+            tf = templates.frame_transform(t_ns, LESO_FRAME, (fx, fy, fw["z1w"]), fw["z1r"])
+            if text is None or tf is None:
+                leso = frame_transform(t_ns, LESO_FRAME, (fx, fy, fw["z1w"]), fw["z1r"])
+                rec.write(channels.TF_LESO, t_ns, leso)
+            else:
+                text(channels.TF_LESO, t_ns, tf)
         self._events, logs = firmware_events(self._events, t_ns, v.state, v.ages_us, self._limits)
         for log in logs:
             rec.write(channels.LOG, t_ns, log)

@@ -46,7 +46,9 @@ def test_a_task_that_raises_on_a_worker_is_a_row_not_a_dead_campaign(tmp_path: P
 
 def test_a_worker_killed_mid_task_loses_no_row_and_repeats_none(tmp_path: Path) -> None:
     runs = 12
-    text = SEEDS.format(duration_s=20.0, runs=runs).replace("[set]", '[set]\nmode = "inprocess"')
+    # 60 s runs: the campaign outlasts the table's first flush (2 s) several times over, so
+    # the killer finds a finished row and a busy worker before the last task ends
+    text = SEEDS.format(duration_s=60.0, runs=runs).replace("[set]", '[set]\nmode = "inprocess"')
     d = design.build(spec.load(str(write(tmp_path, text))))
     killed: dict[str, object] = {}
     with cluster.connect(workers=2, dashboard=None) as client:

@@ -64,8 +64,8 @@ def run_attacked(
     """Run ``cfg`` in lockstep with ``setup(rig)`` applied to the rig once it is built."""
     build = lockstep.build
 
-    def attacked(c: Config) -> LockstepRig:
-        rig = build(c)
+    def attacked(c: Config, *, record: bool = True) -> LockstepRig:
+        rig = build(c, record=record)
         setup(rig)
         return rig
 
