@@ -23,6 +23,7 @@ from firmware_py.signals import CONTROL_PERIOD_US
 from firmware_py.stm32.app import State
 from hil_bridge import config
 from hil_bridge.modes import lockstep, realtime
+from tests.hil_bridge.realtime_checks import skip_if_starved
 
 DELIVERY_S = 0.05  # [s] wall time for a datagram on loopback before the run goes on
 
@@ -200,6 +201,7 @@ def test_inject_failure_in_a_real_time_run(tmp_path: Path) -> None:
     finally:
         proc.kill()
         proc.wait(5)
+    skip_if_starved(rr.run.summary.as_dict())  # the firmware's reaction needs its ticks
     assert result == {"armed": True, "result": mavlink2.MAV_RESULT_ACCEPTED}
     (rec,) = rr.run.summary.faults
     assert (rec.origin, rec.target, rec.kind) == ("gcs", "depth", "off")

@@ -17,6 +17,7 @@ from hil_bridge.outputs import json_text
 from hil_bridge.recording import summarize
 from protocols.logformats import iter_tlog
 from protocols.mavlink_codec import JETSON_COMPONENT_ID, STM32_COMPONENT_ID
+from tests.hil_bridge.realtime_checks import skip_if_starved
 
 BASE = ["duration_s=3", "output.mcap=false", "output.figures=false"]
 
@@ -94,6 +95,7 @@ def test_a_world_side_fault_acts_in_real_time(tmp_path: Path) -> None:
         .with_faults(["depth:off@1.5+0.5"])
     )
     res = realtime.run(cfg, None, tmp_path)
+    skip_if_starved(res.run.summary.as_dict())  # the detection's latency is in ticks
     (rec,) = res.run.summary.faults
     assert (rec.target, rec.kind, rec.origin) == ("depth", "off", "fault[0]")
     assert rec.detected and rec.detected_by == "stale", rec

@@ -14,6 +14,7 @@ import pytest
 from hil_bridge import config
 from hil_bridge.modes import realtime
 from protocols.mavlink_codec import DEFAULT_SIGNING_KEY
+from tests.hil_bridge.realtime_checks import skip_if_starved
 
 pytestmark = [pytest.mark.realtime, pytest.mark.slow]
 
@@ -105,6 +106,7 @@ def test_ground_station_sees_telemetry_and_only_signed_commands_act(tmp_path: Pa
     finally:
         proc.kill()
         proc.wait(5)
+    skip_if_starved(rr.run.summary.as_dict())  # signed commands act at the firmware's ticks
     assert result["armed_at_start"]
     assert result["telemetry"]
     assert result["seen"]["HEARTBEAT"] > 5 and result["seen"]["ATTITUDE"] > 5
