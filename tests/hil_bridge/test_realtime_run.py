@@ -14,6 +14,7 @@ import pytest
 from hil_bridge import config, outputs, recording
 from hil_bridge.modes import lockstep, realtime
 from hil_bridge.modes.realtime import RealtimeResult
+from tests.hil_bridge.realtime_checks import skip_if_starved
 
 pytestmark = [pytest.mark.realtime, pytest.mark.slow]
 
@@ -46,6 +47,7 @@ def test_summary_is_a_realtime_run_with_the_common_sections(runs: dict[str, Any]
 
 def test_firmware_tracks_and_the_error_is_close_to_lockstep(runs: dict[str, Any]) -> None:
     s = runs["rt"].run.summary.as_dict()
+    skip_if_starved(s)  # a tick 100 ms late resets the firmware (its watchdog), as on the robot
     assert s["firmware_state"]["tracking_ticks"] >= TICKS // 2
     ls = runs["ls"]
     for axis in ("x", "y", "z", "theta"):
@@ -85,6 +87,7 @@ def test_uart_bytes_are_charged_like_lockstep(runs: dict[str, Any]) -> None:
 
 
 def test_can_load_and_the_pwm_deadline_check(runs: dict[str, Any]) -> None:
+    skip_if_starved(runs["rt"].run.summary.as_dict())  # a starved hub relays in bursts
     t = runs["rt"].run.summary.as_dict()["timing"]
     assert runs["rt"].run.summary.as_dict()["realtime"]["timing"]["measured"]["can"]
     assert 0.0 < t["can"]["mean_load"] <= t["can"]["max_load"] < 1.0
