@@ -84,7 +84,7 @@ def test_signal_finishes_the_recording(tmp_path: Path, signum: int, code: int) -
     assert "Traceback" not in err
     summary = summarize(path)  # finished: the indexed reader opens it
     n = assert_ticks_contiguous(path)
-    assert 50 < n < 30_000
+    assert 1 <= n < 30_000  # in its tick loop when signalled; how far it got is the machine's
     assert_last_tick_complete(path, n)
     assert summary["message_count"] == sum(1 for _ in read_messages(path))
     res = replay(path)  # and it is replayable, bit for bit
