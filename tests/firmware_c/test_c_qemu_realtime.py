@@ -58,7 +58,9 @@ def runs(qemu_binary: str) -> Iterator[dict[str, Any]]:
         k: s["realtime"]["timing"]["world"]["missed_periods"]
         for k, s in (("qemu", q), ("fixed", f))
     }
-    # the image's inputs aged past their stale limit: its USART fell behind a starved host
+    # the image's inputs aged past their stale limit: its USART fell behind a starved host.
+    # Removed by issue 13's open item: a faster input path for the image (QEMU's USART
+    # model takes ~44 us a byte), after which the criteria hold beside other load.
     stale = {k: v["stale_ticks"] for k, v in q["timing"]["freshness"].items() if v["stale_ticks"]}
     if any(busy.values()) or stale:
         pytest.skip(

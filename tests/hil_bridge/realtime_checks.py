@@ -4,6 +4,8 @@ A real-time run on a loaded machine can miss periods (a tick that starts more th
 late); a firmware tick 100 ms late trips its watchdog and resets it to BOOT, as it would on
 the robot. What the firmware then does is right, but it is not what a test of, say, the
 ground station's commands is about: such a test skips, naming what it measured.
+Issue 12 (a suite that passes on a loaded machine) removes these skips where a cheaper
+tick keeps the run from missing periods beside two CPU-bound processes.
 """
 
 from __future__ import annotations
