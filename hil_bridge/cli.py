@@ -26,7 +26,7 @@ from pathlib import Path
 from types import FrameType
 from typing import Any, NoReturn
 
-from hil_bridge.errors import BridgeError, RecordingInterrupted
+from hil_bridge.errors import BridgeError, Interrupted, RecordingInterrupted
 
 PROG = "tasr-fil"
 DISTRIBUTION = "tasr-fil"  # the installed distribution whose version --version prints
@@ -102,7 +102,7 @@ def _raise_terminated(signum: int, frame: FrameType | None) -> None:
 
 def _raise_interrupt(signum: int, frame: FrameType | None) -> None:
     _signalled.append(signum)
-    raise KeyboardInterrupt
+    raise Interrupted
 
 
 @contextlib.contextmanager
@@ -250,8 +250,8 @@ def _main(args_in: list[str]) -> int:
     label = f"{PROG} {command}" if command else PROG
     _signalled.clear()
     try:
-        args = parse(args_in)
-        with _sigterm_raises():
+        with _sigterm_raises():  # from the start: Ctrl-C while a command's modules load too
+            args = parse(args_in)
             code: int = args.handler(args)
         sys.stdout.flush()  # a closed pipe is reported here, not at interpreter exit
         if _signalled:  # the signal's exception was lost on the way: the signal still ends it

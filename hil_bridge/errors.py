@@ -64,6 +64,16 @@ class RecordingInterrupted(RecordingError):  # noqa: N818  # a signal, not a fau
         super().__init__(f"recording interrupted by signal {signum}; the file was finished")
 
 
+class Interrupted(KeyboardInterrupt):  # a signal, not a fault
+    """Ctrl-C (SIGINT), raised by the signal handlers of the command and of a recording.
+
+    A subclass, never ``KeyboardInterrupt`` itself: CPython 3.11 marks the process to die
+    by SIGINT at exit when a bare ``KeyboardInterrupt`` leaves code run by ``exec`` of a
+    string (a dataclass being built, say), even if ``main`` catches it afterwards; it
+    compares the type exactly, so a subclass leaves the exit status ours (130).
+    """
+
+
 class RealtimeError(BridgeError):
     """A real-time run could not start, or one of its processes failed or hung."""
 

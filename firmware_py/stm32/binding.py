@@ -431,9 +431,7 @@ _REF_EDGE = (
 
 def measurement_q(m: Measurement, counters: list[int] | None = None) -> MeasurementQ:
     """One tick's measurements in the firmware's formats (see :func:`edge_q`)."""
-    x, y, z, yaw, u, r, w = _edges(
-        (m.x, m.y, m.z, m.yaw, m.u, m.r, m.w), _MEAS_EDGE, counters
-    )
+    x, y, z, yaw, u, r, w = _edges((m.x, m.y, m.z, m.yaw, m.u, m.r, m.w), _MEAS_EDGE, counters)
     return MeasurementQ(t_us=m.t_us, x=x, y=y, z=z, yaw=yaw, u=u, r=r, w=w)
 
 

@@ -32,7 +32,7 @@ from mcap.records import Channel, DataEnd, Footer, Header, Message, Metadata, Sc
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
-from hil_bridge.errors import RecordingError, RecordingInterrupted
+from hil_bridge.errors import Interrupted, RecordingError, RecordingInterrupted
 from hil_bridge.recording.mcap_writer import ChunkedWriter
 
 __all__ = [
@@ -113,9 +113,9 @@ class Recorder:
     Used as a context manager it also installs SIGTERM and SIGINT handlers (main thread
     only) and restores the previous ones on exit. A signal arriving inside ``write`` is
     held until the message is complete (it is in the file); then SIGTERM raises
-    :class:`~hil_bridge.errors.RecordingInterrupted` and SIGINT ``KeyboardInterrupt``,
-    the ``with`` block finishes the file, and the exception propagates for the caller
-    to decide the exit status.
+    :class:`~hil_bridge.errors.RecordingInterrupted` and SIGINT
+    :class:`~hil_bridge.errors.Interrupted`, the ``with`` block finishes the file, and the
+    exception propagates for the caller to decide the exit status.
     """
 
     def __init__(
@@ -293,7 +293,7 @@ class Recorder:
 
 def _raise_for_signal(signum: int) -> None:
     if signum == signal.SIGINT:
-        raise KeyboardInterrupt
+        raise Interrupted
     raise RecordingInterrupted(signum)
 
 

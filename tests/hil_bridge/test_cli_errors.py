@@ -350,3 +350,41 @@ def test_ctrl_c_and_sigterm_end_in_one_line(
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == status
     assert one_line(err).startswith(message)
+
+
+SIGINT_IN_EXEC = """
+import os, signal, sys
+from {module} import {handler} as handler
+signal.signal(signal.SIGINT, lambda signum, frame: handler(signum{extra}))
+try:  # Ctrl-C landing in code that exec() runs from a string, as a dataclass is built
+    exec("import os, signal; os.kill(os.getpid(), signal.SIGINT); x = 1")
+except KeyboardInterrupt:
+    pass
+sys.exit(130)
+"""
+
+
+@pytest.mark.parametrize(
+    ("module", "handler", "extra"),
+    [
+        ("hil_bridge.cli", "_raise_interrupt", ", frame"),
+        ("hil_bridge.recording.recorder", "_raise_for_signal", ""),
+    ],
+)
+def test_ctrl_c_inside_exec_keeps_the_exit_status(
+    tmp_path: Path, module: str, handler: str, extra: str
+) -> None:
+    # CPython 3.11 dies by SIGINT at exit (status -2) when a bare KeyboardInterrupt left a
+    # string's exec(), even once caught: the handlers raise a subclass, which it ignores
+    (tmp_path / "ctrl_c_in_exec.py").write_text(
+        SIGINT_IN_EXEC.format(module=module, handler=handler, extra=extra)
+    )
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), str(tmp_path)])}
+    proc = subprocess.run(
+        [sys.executable, "-m", "ctrl_c_in_exec"],
+        check=False,
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+    )
+    assert proc.returncode == 130, proc.stderr
