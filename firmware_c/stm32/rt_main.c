@@ -7,8 +7,12 @@
  *                       open, close and bit-rate commands): QEMU's netduinoplus2 models no
  *                       bxCAN, so in emulation the frames cross a second USART. The
  *                       acceptance filters are applied in software, as bxCAN's banks would.
- *   USART3 (PB10/PB11)  the bench line (below): the start, phase changes, the end, and one
- *                       record per tick back
+ *   USART3 (PB10/PB11)  the bench line (below), host to image: the start, phase changes,
+ *                       the end
+ *   semihosting         the bench records, image to host: one SYS_WRITE0 trap a record,
+ *                       where a USART costs the emulation a device access and a write per
+ *                       byte (the tick's ~130 B of records took ~2 ms of it); a harness
+ *                       channel only, the board's peripherals carry none of it
  *   SysTick, 50 Hz      the tick; with its current value the clock, read in us
  *   TIM1/8/3/4/12       the 18 PWM compare registers (board.c); the pulses also leave as the
  *                       app's PWM CAN frames
@@ -21,7 +25,7 @@
  *   E                      end: store the signing time, report the counters, exit
  *   ?                      the boot line again (QEMU reads a pty only once a peer opened it)
  *
- * image to host ('\n' ends a line): `B <SLCAN channel open> <scenario>` booted; per tick `K <period> <state>
+ * image to host, over semihosting ('\n' ends a line): `B <SLCAN channel open> <scenario>` booted; per tick `K <period> <state>
  * <late_us> <counts> <age x4, -1 none> <uart_tx_bytes> <missed>`, and with a control
  * result `O <period> <tau_u> <tau_w> <tau_r> <tau_u_cmd> <tau_w_cmd> <tau_r_cmd>` (Q8.23,
  * Q8.23, Q3.28: every byte written costs the emulation, so not the law's internals); per
@@ -122,10 +126,44 @@ static void put_str(uint32_t base, const char *s)
     }
 }
 
-static void put_i64(uint32_t base, int64_t v)
+/* --- bench records: semihosting ------------------------------------------------------------ */
+
+#define SYS_WRITE0 0x04u /* semihosting: write a NUL-terminated string to the debug console */
+#define BENCH_OUT 480u   /* [B] a record's buffer (the end record's ~300 B fit) */
+
+static char bench_out[BENCH_OUT + 1u];
+static uint32_t bench_out_len;
+
+static void semihost_write0(const char *s)
 {
-    char buf[21];
-    int i = 20;
+    register uint32_t r0 __asm__("r0") = SYS_WRITE0;
+    register const char *r1 __asm__("r1") = s;
+    __asm__ volatile("bkpt 0xAB" : "+r"(r0) : "r"(r1) : "memory");
+}
+
+/* One record to the host in one trap ("\n" ends it); main-loop context only (the ISR's
+ * boot-line answer traps its own constant string). */
+static void bench_flush(void)
+{
+    bench_out[bench_out_len] = '\0';
+    semihost_write0(bench_out);
+    bench_out_len = 0u;
+}
+
+static void bench_str(const char *s)
+{
+    for (; *s != '\0'; s++) {
+        if (bench_out_len == BENCH_OUT) {
+            bench_flush(); /* a longer record crosses in two traps: the host joins lines */
+        }
+        bench_out[bench_out_len++] = *s;
+    }
+}
+
+static void bench_i64(int64_t v)
+{
+    char buf[22];
+    int i = 21;
     uint64_t u = v < 0 ? 0u - (uint64_t)v : (uint64_t)v;
     buf[i] = '\0';
     do {
@@ -135,8 +173,14 @@ static void put_i64(uint32_t base, int64_t v)
     if (v < 0) {
         buf[--i] = '-';
     }
-    put_byte(base, ' ');
-    put_str(base, &buf[i]);
+    buf[--i] = ' ';
+    bench_str(&buf[i]);
+}
+
+static void bench_end(void)
+{
+    bench_str("\n");
+    bench_flush();
 }
 
 static int hex_digit(char c)
@@ -362,8 +406,9 @@ static void bench_command(const char *s, uint32_t n)
         pending_phase_us = (uint32_t)decimal_field(&p);
     } else if (s[0] == 'E') {
         end_requested = 1;
+
     } else if (s[0] == '?') {
-        put_str(USART3_BASE, can_open ? "B 1 " RT_SCENARIO "\n" : "B 0 " RT_SCENARIO "\n");
+        semihost_write0(can_open ? "B 1 " RT_SCENARIO "\n" : "B 0 " RT_SCENARIO "\n");
     }
 }
 
@@ -487,70 +532,70 @@ static const tasr_hal_t hal = {
 static void report_end(void)
 {
     const tasr_app_counters_t *c = &app.counters;
-    put_str(USART3_BASE, "E");
-    put_i64(USART3_BASE, c->ticks);
+    bench_str("E");
+    bench_i64(c->ticks);
     for (int i = 0; i < TASR_N_AGED; i++) {
-        put_i64(USART3_BASE, c->stale[i]);
+        bench_i64(c->stale[i]);
     }
-    put_i64(USART3_BASE, c->failsafe_entries);
-    put_i64(USART3_BASE, c->degraded_entries);
-    put_i64(USART3_BASE, c->arm_refused);
-    put_i64(USART3_BASE, c->commands);
-    put_i64(USART3_BASE, c->saturated_ticks);
-    put_i64(USART3_BASE, c->uart_tx_dropped);
-    put_i64(USART3_BASE, c->can_tx_dropped);
+    bench_i64(c->failsafe_entries);
+    bench_i64(c->degraded_entries);
+    bench_i64(c->arm_refused);
+    bench_i64(c->commands);
+    bench_i64(c->saturated_ticks);
+    bench_i64(c->uart_tx_dropped);
+    bench_i64(c->can_tx_dropped);
     for (int i = 0; i < TASR_N_AGED; i++) {
-        put_i64(USART3_BASE, c->refused[i]);
+        bench_i64(c->refused[i]);
     }
-    put_i64(USART3_BASE, c->overruns);
-    put_i64(USART3_BASE, c->watchdog_resets);
-    put_i64(USART3_BASE, c->detections);
-    put_i64(USART3_BASE, app.state);
-    put_str(USART3_BASE, " M");
+    bench_i64(c->overruns);
+    bench_i64(c->watchdog_resets);
+    bench_i64(c->detections);
+    bench_i64(app.state);
+    bench_str(" M");
     for (int i = 0; i < TASR_MAV_N_COUNTERS; i++) {
-        put_i64(USART3_BASE, app.rx.counters[i]);
+        bench_i64(app.rx.counters[i]);
     }
-    put_str(USART3_BASE, " C");
+    bench_str(" C");
     for (int i = 0; i < TASR_CAN_N_COUNTERS; i++) {
-        put_i64(USART3_BASE, tasr_can_rx_total(&app.can_rx, (tasr_can_counter_t)i));
+        bench_i64(tasr_can_rx_total(&app.can_rx, (tasr_can_counter_t)i));
     }
-    put_i64(USART3_BASE, (int64_t)uart_overrun);
-    put_str(USART3_BASE, "\n");
+    bench_i64((int64_t)uart_overrun);
+    bench_end();
 }
 
 static void report_tick(uint32_t period, int64_t late_us, uint32_t counts, uint32_t missed)
 {
     const tasr_app_report_t *r = &app.report;
-    put_str(USART3_BASE, "K");
-    put_i64(USART3_BASE, period);
-    put_i64(USART3_BASE, r->state);
-    put_i64(USART3_BASE, late_us);
-    put_i64(USART3_BASE, counts);
+    bench_str("K");
+    bench_i64(period);
+    bench_i64(r->state);
+    bench_i64(late_us);
+    bench_i64(counts);
     for (int i = 0; i < TASR_N_INPUTS; i++) {
-        put_i64(USART3_BASE, r->has_age[i] ? r->age_us[i] : -1);
+        bench_i64(r->has_age[i] ? r->age_us[i] : -1);
     }
-    put_i64(USART3_BASE, uart_tx_tick);
-    put_i64(USART3_BASE, missed);
-    put_str(USART3_BASE, "\n");
+    bench_i64(uart_tx_tick);
+    bench_i64(missed);
+    bench_end();
     if (r->has_result) { /* the law's command: its six tau fields (the first of the struct) */
-        put_str(USART3_BASE, "O");
-        put_i64(USART3_BASE, period);
-        put_i64(USART3_BASE, r->out.tau_u);
-        put_i64(USART3_BASE, r->out.tau_w);
-        put_i64(USART3_BASE, r->out.tau_r);
-        put_i64(USART3_BASE, r->out.tau_u_cmd);
-        put_i64(USART3_BASE, r->out.tau_w_cmd);
-        put_i64(USART3_BASE, r->out.tau_r_cmd);
-        put_str(USART3_BASE, "\n");
+        bench_str("O");
+        bench_i64(period);
+        bench_i64(r->out.tau_u);
+        bench_i64(r->out.tau_w);
+        bench_i64(r->out.tau_r);
+        bench_i64(r->out.tau_u_cmd);
+        bench_i64(r->out.tau_w_cmd);
+        bench_i64(r->out.tau_r_cmd);
+        bench_end();
     }
     for (int i = 0; i < r->n_detections; i++) {
         const tasr_detection_t *d = &r->detections[i];
-        put_str(USART3_BASE, "D");
-        put_i64(USART3_BASE, d->t_us);
-        put_i64(USART3_BASE, d->check);
-        put_i64(USART3_BASE, d->subject);
-        put_i64(USART3_BASE, d->state);
-        put_str(USART3_BASE, "\n");
+        bench_str("D");
+        bench_i64(d->t_us);
+        bench_i64(d->check);
+        bench_i64(d->subject);
+        bench_i64(d->state);
+        bench_end();
     }
 }
 
@@ -576,13 +621,13 @@ int main(void)
     usart_init(USART1_BASE, BOARD_APB2_HZ, IRQ_USART1);
     usart_init(USART2_BASE, APB1_HZ, IRQ_USART2);
     usart_init(USART3_BASE, APB1_HZ, IRQ_USART3);
-    put_str(USART3_BASE, "B 0 " RT_SCENARIO "\n");
+    semihost_write0("B 0 " RT_SCENARIO "\n");
     while (!started) {
         __asm__ volatile("wfi");
     }
     tick_us = 0u; /* boot at t = 0, as the firmware process's latched clock */
     if (tasr_app_init(&app, &rt_config, &hal) != 0) {
-        put_str(USART3_BASE, "X app: configuration refused\n");
+        semihost_write0("X app: configuration refused\n");
         board_exit(1);
     }
     tasr_app_start_rtc(&app, rtc_at_zero, 0);
@@ -610,7 +655,7 @@ int main(void)
         apply_phase();
     }
     tasr_app_store_signing_time(&app, &hal);
-    report_end();
+    report_end(); /* in the pipe before QEMU exits: nothing is lost with it */
     board_exit(0);
     return 0;
 }

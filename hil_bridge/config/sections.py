@@ -391,10 +391,22 @@ class RealtimeConfig:
     stm32_phase: str = param(
         str,
         "auto",
-        "the firmware's tick offset after the world's: auto = measured before the run (the "
-        "world's tick p99 on a scratch copy of the rig, plus a margin), so the fix and "
-        "sensor frames of t_k have arrived; fixed = link.stm32_phase_us",
+        "the firmware's tick offset after the world's: auto = measured in the run (the "
+        "world's tick p95 over its ticks 10-109 plus 1 ms, with firmware = qemu plus "
+        "realtime.qemu_input_us), so the fix and sensor frames of t_k have arrived; "
+        "fixed = link.stm32_phase_us",
         choices=("auto", "fixed"),
+        modes=("realtime",),
+    )
+    qemu_input_us: int = param(
+        int,
+        5000,
+        "with firmware = qemu and the auto phase: the time the image takes in a tick's "
+        "input, added to the phase (QEMU's USART model hands the core one byte per turn of "
+        "its main loop, ~44 µs, and the Jetson sends ~120 B a tick)",
+        unit="µs",
+        minimum=0,
+        maximum=15_000,
         modes=("realtime",),
     )
 

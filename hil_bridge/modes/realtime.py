@@ -236,12 +236,17 @@ def choose_phase_us(cfg: Config, world_tick_p95_us: int) -> int:
     plus a margin, rounded up to 100 µs, so the firmware finds the fix and the sensor
     frames of t_k (the firmware switches to it from its next tick); at least 1 ms, at most
     15 ms. The pty carries the fix at once (lockstep's 5 ms phase waits for its 3.9 ms on a
-    115200 baud wire), so the measured phase is the earliest that sees it. ``"fixed"``:
+    115200 baud wire), so the measured phase is the earliest that sees it. With
+    ``firmware = "qemu"`` it adds ``realtime.qemu_input_us``: the image's USART takes the
+    tick's bytes one per turn of QEMU's main loop (on a 30 s spiral a 4 ms phase gave
+    settled errors 4-10x the fixed firmware's, 8-10 ms within 1.5x). ``"fixed"``:
     ``link.stm32_phase_us`` throughout (also the phase before the first measurement).
     """
     if cfg.realtime.stm32_phase == "fixed":
         return cfg.link.stm32_phase_us
-    want = -(-(world_tick_p95_us + PHASE_MARGIN_US) // 100) * 100
+    # the image under QEMU takes its input a byte per turn of QEMU's main loop
+    image_input_us = cfg.realtime.qemu_input_us if cfg.firmware == "qemu" else 0
+    want = -(-(world_tick_p95_us + PHASE_MARGIN_US + image_input_us) // 100) * 100
     return min(PHASE_MAX_US, max(PHASE_MIN_US, want))
 
 

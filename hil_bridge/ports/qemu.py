@@ -7,8 +7,12 @@
                       pty master is the Jetson's end (no bridge, no copy)
     USART2 (serial1)  a QEMU pty speaking SLCAN (Lawicel): python-can's ``slcan`` interface
                       opens it and a bridge relays its frames to and from the socketcand hub
-    USART3 (serial2)  a QEMU pty, the bench line: the start (tick phase, session time),
-                      phase changes, the end; one record per tick back
+    USART3 (serial2)  a QEMU pty, the bench line to the image: the start (tick phase,
+                      session time), phase changes, the end
+    semihosting       the image's bench records back (boot, one per tick, the end): one
+                      SYS_WRITE0 trap a record into a FIFO (``-chardev pipe``), where a
+                      USART would cost the emulated core a device access and a host write
+                      a byte; a pipe also keeps what is unread when QEMU exits
 
 QEMU models no bxCAN on this board, so in emulation the CAN port is the second USART
 speaking SLCAN: the one emulation-only difference from the board. QEMU runs without
@@ -47,6 +51,7 @@ BOOT_TIMEOUT_S = 10.0  # [s] QEMU up and the image's boot line on the bench port
 ASK_PERIOD_S = 0.25  # [s] between two requests of the boot line
 END_TIMEOUT_S = 5.0  # [s] the image's counters after the end command
 RELAY_POLL_S = 0.002  # [s] each relay thread's receive timeout (its stop check)
+BENCH_POLL_S = 0.05  # [s] the bench reader's wait for a record (its stop check)
 SLCAN_BITRATES = (10_000, 20_000, 50_000, 100_000, 125_000, 250_000, 500_000, 800_000, 1_000_000)
 
 PR_SET_PDEATHSIG = 1  # prctl(2) option: the signal sent when the parent dies
@@ -174,10 +179,16 @@ class QemuImage:
 
     def __init__(self, elf: Path, uart_path: str, hub_port: int, channel: str, bitrate: int):
         self._stderr: IO[bytes] = tempfile.TemporaryFile()  # noqa: SIM115  # closed in close()
+        self._fifo_dir = tempfile.TemporaryDirectory(prefix="tasr-qemu-")
+        fifo = Path(self._fifo_dir.name) / "bench"
+        for end in (".in", ".out"):  # QEMU's pipe chardev: it reads .in, writes .out
+            os.mkfifo(f"{fifo}{end}", 0o600)
         cmd = [
             QEMU, "-M", MACHINE, "-nographic", "-monitor", "none",
             "-serial", uart_path, "-serial", "pty", "-serial", "pty",
-            "-semihosting-config", "enable=on,target=native", "-kernel", str(elf),
+            "-chardev", f"pipe,id=bench,path={fifo}",
+            "-semihosting-config", "enable=on,target=native,chardev=bench",
+            "-kernel", str(elf),
         ]  # fmt: skip
         self.proc = subprocess.Popen(
             cmd,
@@ -194,10 +205,15 @@ class QemuImage:
         self._lock = threading.Lock()
         self.slcan: can.BusABC | None = None
         self.hub: can.BusABC | None = None
+        self._records = -1  # the bench FIFO's read end
+        self._reader: threading.Thread | None = None
         try:
+            # QEMU opens the FIFOs read-write (never blocking); ours is read-only
+            self._records = os.open(f"{fifo}.out", os.O_RDONLY | os.O_NONBLOCK)
+            os.set_blocking(self._records, True)
             ptys = self._read_ptys()
             self.bench = serial.Serial(ptys["serial2"], timeout=0.05)
-            self._start(self._read_bench)
+            self._reader = self._start(self._read_bench)
             self._ask_until(lambda: self.log.booted is not None, "its boot line")
             rate = bitrate if bitrate in SLCAN_BITRATES else None
             self.slcan = can.Bus(
@@ -242,10 +258,11 @@ class QemuImage:
             return " ".join(text.splitlines()[-3:])
         return ""
 
-    def _start(self, target: object) -> None:
+    def _start(self, target: object) -> threading.Thread:
         t = threading.Thread(target=target, daemon=True)  # type: ignore[arg-type]
         t.start()
         self._threads.append(t)
+        return t
 
     def _ask_until(self, done: object, what: str) -> None:
         """Ask for the boot line until ``done()``: QEMU polls a pty's peer once a second."""
@@ -262,6 +279,9 @@ class QemuImage:
         deadline = time.monotonic() + timeout_s
         while not done():  # type: ignore[operator]
             if self.proc.poll() is not None:
+                if self._reader is not None and self._reader.is_alive():
+                    self._reader.join(END_TIMEOUT_S)  # what it wrote before exiting, read
+                    continue
                 raise QemuError(
                     f"{QEMU} exited (code {self.proc.returncode}) before {what}: "
                     f"{self.stderr_tail() or 'no output'}"
@@ -273,10 +293,14 @@ class QemuImage:
     def _read_bench(self) -> None:
         buf = b""
         while not self._stop.is_set():
+            if not select.select([self._records], [], [], BENCH_POLL_S)[0]:
+                continue
             try:
-                chunk = self.bench.read(max(1, self.bench.in_waiting))
-            except (OSError, serial.SerialException):
-                return  # QEMU closed it: the process's exit says the rest
+                chunk = os.read(self._records, 65536)
+            except OSError:
+                return  # closed: the process's exit says the rest
+            if not chunk:
+                return  # QEMU exited and everything it wrote was read
             buf += chunk
             while b"\n" in buf:
                 line, buf = buf.split(b"\n", 1)
@@ -339,6 +363,8 @@ class QemuImage:
                     bus.shutdown()
         with contextlib.suppress(Exception):
             self.bench.close()
+        with contextlib.suppress(Exception):
+            os.close(self._records)
         if self.proc.poll() is None:
             self.proc.terminate()
             try:
@@ -349,6 +375,7 @@ class QemuImage:
         if self.proc.stdout is not None:
             self.proc.stdout.close()
         self._stderr.close()
+        self._fifo_dir.cleanup()
 
 
 __all__ = ["BenchLog", "QemuError", "QemuImage", "TickRecord", "build_image", "tool_problem"]

@@ -11,6 +11,7 @@ real-time mode, and a machine without QEMU gets one line naming the package.
 from __future__ import annotations
 
 import math
+import os
 import subprocess
 from collections.abc import Iterator
 from pathlib import Path
@@ -58,14 +59,15 @@ def runs(qemu_binary: str) -> Iterator[dict[str, Any]]:
         k: s["realtime"]["timing"]["world"]["missed_periods"]
         for k, s in (("qemu", q), ("fixed", f))
     }
-    # the image's inputs aged past their stale limit: its USART fell behind a starved host.
-    # Removed by issue 13's open item: a faster input path for the image (QEMU's USART
-    # model takes ~44 us a byte), after which the criteria hold beside other load.
+    # the image's inputs aged past their stale limit: QEMU's USART, a byte per turn of its
+    # main loop, fell behind a host whose other work took its cores (with the idle
+    # machine's ~44 us a byte, realtime.qemu_input_us covers a tick's input)
     stale = {k: v["stale_ticks"] for k, v in q["timing"]["freshness"].items() if v["stale_ticks"]}
     if any(busy.values()) or stale:
         pytest.skip(
             "real-time QEMU criteria skipped: the machine was busy (world missed periods "
-            f"{busy}, the image's stale input ticks {stale or 'none'})"
+            f"{busy}; the image's stale input ticks {stale or 'none'}, load average "
+            f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs)"
         )
     yield {"qemu": q, "fixed": f}
 
