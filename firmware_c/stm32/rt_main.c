@@ -22,6 +22,7 @@
  *   G<phase_us>,<rtc hex>  start: SysTick restarts, its first wrap is tick 0 at
  *                          t = phase_us; the RTC read <rtc> at t = 0 (SigningClock.start_rtc)
  *   P<phase_us>            a later tick offset: the next period is stretched by the difference
+ *                          (acknowledged by a `P <phase_us>` record once applied)
  *   E                      end: store the signing time, report the counters, exit
  *   ?                      the boot line again (QEMU reads a pty only once a peer opened it)
  *
@@ -30,7 +31,7 @@
  * result `O <period> <tau_u> <tau_w> <tau_r> <tau_u_cmd> <tau_w_cmd> <tau_r_cmd>` (Q8.23,
  * Q8.23, Q3.28: every byte written costs the emulation, so not the law's internals); per
  * detection `D <t_us>
- * <check> <subject> <state>`; at the end `E` and tasr_app_counters_t's fields in order,
+ * <check> <subject> <state>`; `P <phase_us>` when a phase change is applied; at the end `E` and tasr_app_counters_t's fields in order,
  * the final state, `M` and the 15 MAVLink receiver counters, `C` and the CAN receiver's.
  * The app's HAL clock is read once per tick (its start), as in the firmware process.
  */
@@ -612,6 +613,9 @@ static void apply_phase(void)
     next_period_us = stretched;
     irq_restore(pm);
     phase_us = want;
+    bench_str("P"); /* the host resends a change it sees no record of */
+    bench_i64(want);
+    bench_end();
 }
 
 int main(void)

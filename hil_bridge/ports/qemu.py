@@ -63,9 +63,25 @@ class QemuError(LinkError):
 
 
 def _die_with_parent() -> None:
-    """In QEMU's child before exec: SIGTERM when the process that started it dies."""
+    """In QEMU's child before exec: SIGTERM when the process that started it dies; and all
+    of QEMU's threads on one CPU (see :func:`qemu_cpu`)."""
     libc = ctypes.CDLL(None, use_errno=True)
     libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+    cpu = qemu_cpu()
+    if cpu is not None:
+        os.sched_setaffinity(0, {cpu})
+
+
+def qemu_cpu() -> int | None:
+    """The one CPU QEMU runs on: the last this process may use, None on a 1-CPU machine.
+
+    Each byte the image receives passes between QEMU's main loop and its vCPU thread twice
+    (the byte in, the data register read back); on two CPUs each pass is a cross-CPU
+    wake-up. On one CPU the image's tick took 2.1 ms (p50; p99 6.0 ms) against 4.9 ms
+    (p99 10.6 ms) on a 2-CPU machine, the same input in time.
+    """
+    allowed = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
+    return allowed[-1] if len(allowed) > 1 else None
 
 
 def tool_problem() -> str | None:
@@ -130,6 +146,8 @@ class BenchLog:
     end: list[int] | None = None  # the `E` line's numbers, the M and C markers dropped
     refused: str | None = None
     bad_lines: int = 0
+    # (first period at the new phase, phase [µs]) of each `P` the image applied
+    phase_applied: list[tuple[int, int]] = field(default_factory=list)
 
 
 def parse_bench_line(log: BenchLog, line: str) -> None:
@@ -154,6 +172,9 @@ def parse_bench_line(log: BenchLog, line: str) -> None:
             log.detections.append((nums[0], nums[1], nums[2], nums[3]))
         elif head == "E":
             log.end = nums
+        elif head == "P" and len(nums) == 1:  # a phase change applied after the last tick
+            last = log.ticks[-1].period if log.ticks else -1
+            log.phase_applied.append((last + 2, nums[0]))
         elif head == "X":
             log.refused = " ".join(parts[1:])
         else:
@@ -341,6 +362,11 @@ class QemuImage:
     def ticks_seen(self) -> int:
         with self._lock:
             return len(self.log.ticks)
+
+    def applied_phases(self) -> list[tuple[int, int]]:
+        """The phase changes the image applied: (first period at the phase, phase [µs])."""
+        with self._lock:
+            return list(self.log.phase_applied)
 
     def alive(self) -> bool:
         return self.proc.poll() is None

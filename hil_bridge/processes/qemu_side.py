@@ -43,6 +43,7 @@ COUNTS_PER_US = 168  # [1/µs] SysTick at the 168 MHz core clock
 TAU_COLUMNS = ("tau_u", "tau_w", "tau_r", "tau_u_cmd", "tau_w_cmd", "tau_r_cmd")
 POLL_S = 0.005  # [s] between two looks at the coordinator and the image
 LATE_MARGIN_S = 5.0  # [s] past the run's last tick before the image counts as stopped
+PHASE_RESEND_TICKS = 10  # [ticks] a phase change the image has not applied by then is resent
 
 
 class QemuSide:
@@ -73,6 +74,8 @@ class QemuSide:
         wait_until(t0_ns + (phase_us - CONTROL_PERIOD_US) * 1000, spin_us * 1000)
         image.command(f"G{phase_us},{session_rtc:x}")
         phase_changes: list[tuple[int, int]] = []
+        want_phase: int | None = None  # a phase sent to the image, not yet applied
+        sent_at = 0
         end_us = n_ticks * CONTROL_PERIOD_US + phase_us
         deadline = t0_ns + end_us * 1000 + int(LATE_MARGIN_S * 1e9)
         while image.ticks_seen() < n_ticks:
@@ -81,9 +84,18 @@ class QemuSide:
                 if msg[0] == "stop":
                     return None
                 if msg[0] == "phase":
-                    image.command(f"P{int(msg[1])}")
-                    # applied after the image's next tick: the period after it is stretched
-                    phase_changes.append((image.ticks_seen() + 2, int(msg[1])))
+                    want_phase, sent_at = int(msg[1]), image.ticks_seen()
+                    image.command(f"P{want_phase}")
+            if want_phase is not None:
+                applied = image.applied_phases()
+                if applied and applied[-1][1] == want_phase:
+                    phase_changes.append(applied[-1])
+                    want_phase = None
+                elif image.ticks_seen() - sent_at >= PHASE_RESEND_TICKS:
+                    # not applied: the command did not reach the image (its USART3 is a
+                    # pty QEMU reads in its main loop), so it goes again
+                    sent_at = image.ticks_seen()
+                    image.command(f"P{want_phase}")
             if not image.alive():
                 raise QemuError(
                     f"QEMU exited (code {image.proc.returncode}) after "
