@@ -11,6 +11,7 @@ green run on a machine without them does not look like a run that exercised them
 
 from __future__ import annotations
 
+import signal
 from collections import Counter
 
 import pytest
@@ -18,6 +19,17 @@ from hypothesis import settings
 
 settings.register_profile("tasr-fil", deadline=None)
 settings.load_profile("tasr-fil")
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Ctrl-C at its default for the commands the signal tests start, as from a terminal.
+
+    A suite started in the background of a script (``pytest &``) inherits SIGINT ignored,
+    and so would every process it starts: their Ctrl-C tests would see the run go on.
+    """
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+
 
 TOOL_SKIPS = ("C firmware tests skipped", "STM32 cross-build tests skipped", "QEMU tests skipped")
 

@@ -25,7 +25,9 @@ k), a DVL node sends measured velocities over CAN (BSC's u, r, w), the IMU sends
 rate, the DEPTH frame's LSB is 0.1 mm (was 1 mm), and full-chain runs in every mode carry
 the allocation section: every tracking number moves. The recording files, the
 recording-off run, the short runs and the in-process runs are pinned too, so that the
-faster hot path is checked byte for byte against them.
+faster hot path is checked byte for byte against them. Since then the summary and the
+recording carry one more configuration key, ``realtime.qemu_input_us`` (its line alone
+differs in the summary; the time series, tlog and candump logs are unchanged).
 """
 
 from __future__ import annotations
@@ -50,9 +52,9 @@ CASES: dict[str, tuple[str, tuple[str, ...], dict[str, str]]] = {
         "spiral",
         (),
         {
-            "summary.json": "93d20ef5c480bc8f9869493ed6176337306b463a710b5129b651379b303e38cc",
+            "summary.json": "3d1bbd55a472f5593ab2ece266ff9cfea07aa7230396b38c865400371a39ff31",
             "timeseries.npz": "bd0c997de673ed17f1f4da6e5e87fac034489f3df2d90392e47d9e8b32941032",
-            "run.mcap": "dc100605f8ad623acd582c2aac3fb5c6f17d4c58888f7f741938b5fa7fdd8358",
+            "run.mcap": "2c81fdcf2664f439b84e52663451e7684dfc346edee905703040d03b641ceb67",
             "run.tlog": "e343344bb531d869d064b98521aecc70874b2d8b84758e37925c0abade18fe19",
             "run.log": "cae14a438616fc0398f9328e1901bb650df4939fa6f5d8f67982e2eba84545db",
         },
@@ -61,7 +63,7 @@ CASES: dict[str, tuple[str, tuple[str, ...], dict[str, str]]] = {
         "spiral",
         ("--set", "output.mcap=false"),
         {
-            "summary.json": "e1cbdb1ac450f79b01b69dfa01b3984e1ca61c020e3d1fca74e982c74da512f7",
+            "summary.json": "05e322ebf4fdf4c02149c3c1e28582adde8df2358b9e821f60e8f2acf434a37e",
             "timeseries.npz": "bd0c997de673ed17f1f4da6e5e87fac034489f3df2d90392e47d9e8b32941032",
         },
     ),
@@ -69,9 +71,9 @@ CASES: dict[str, tuple[str, tuple[str, ...], dict[str, str]]] = {
         "raster",
         (),
         {
-            "summary.json": "4b145f86814cc5006bf2976cb7895aa3e9bb6a64833400afe2488fe81ad1916a",
+            "summary.json": "c06568bb9f21fd01b06af4335566e7b28f7e5b75aa52c6868e429f363e8ae32c",
             "timeseries.npz": "8ff0f797fa42641cda6eb91301e50e59e49f2a252ec7fbdfc299bc1a8d273179",
-            "run.mcap": "f540aa8789bc1a66ede03d97c5562943330069fc66dc0dc2a5d8ac8cd30ed7e8",
+            "run.mcap": "964d89deba1615a1f784949718931a1bfddb5dc78c216cfc4a3394f21e0059b8",
             "run.tlog": "201f7c818864189dd6b3f28ef1d9d4606b34cca4395f8bced029b4ceec7d7e36",
             "run.log": "f2f366aab19642114a4894a11c4e559145000a2d0c225114057206967d9f7b00",
         },
@@ -80,9 +82,9 @@ CASES: dict[str, tuple[str, tuple[str, ...], dict[str, str]]] = {
         "spiral",
         (*SHORT, "--set", "actuators=full"),
         {
-            "summary.json": "60599e46c4f77274113373457bf958685a733079a3ca26cae1f60aa04fb1d2bc",
+            "summary.json": "f6142546d3dc24d3a2e6b88a59d7eb776da9c24355e48007bdaddb144b7f6858",
             "timeseries.npz": "4e071412912e6f42b15baf6e9b09a77eefcad5cee471ca044e8fb677b15484de",
-            "run.mcap": "4b7b49d64f4a7af1fb900a829960379b9662b2133fc9f6fffb530ba77cd6f0e1",
+            "run.mcap": "395abc9cb917b2a1efb397b493622a80402b414cb2c03102d10d4284b73bdcb5",
             "run.tlog": "eef0af4992aa9cf2989acaaca201c1693544f1815908366f65341375a1ab0ff5",
             "run.log": "bfa66c552d716b1892f6389ed0e99a6247ec9b86a9a3bfe20bc6884fc8c636b5",
         },
@@ -91,9 +93,9 @@ CASES: dict[str, tuple[str, tuple[str, ...], dict[str, str]]] = {
         "spiral",
         (*SHORT, *FAULTS),
         {
-            "summary.json": "ea5d683b59813360dc51682934101716b18a5339014b9787b8f8ae64a0a87f1f",
+            "summary.json": "e663d4b8b67c56d7978e3d3f38f1113c9cc0de65b0543603228ef9605fac223f",
             "timeseries.npz": "a8990b0c15dda09f9d452c7cd4c7d3f16b85baea55dec5a49be48b6a5955e17d",
-            "run.mcap": "d4c739968553e6c0c733b46476abbe067bb473bdbcaa1e45104e62cda10b678d",
+            "run.mcap": "08855d804d5e40ff849eac2dc1483a8bd7d503300b438dcf2528e77de8f681a4",
             "run.tlog": "4a8fff4912fcbea2924051f9031744db0ea08778b47bc1006ffb8132475d1d90",
             "run.log": "1a29976fd6dcacca7ccd9cd522a9b0893dc2b3ccf709dfcf41c33520d43b6b99",
         },
@@ -102,7 +104,7 @@ CASES: dict[str, tuple[str, tuple[str, ...], dict[str, str]]] = {
         "spiral",
         ("--set", "mode=inprocess"),
         {
-            "summary.json": "5067d8826f3042ea44a912e9ae464cc8585e96696274ea39e1d517083fa7f8ce",
+            "summary.json": "79da154dbe9d387da4309dbac85c209d351b294cbbc23b101d539088c60b6509",
             "timeseries.npz": "fe758c04e41c4a605a39863af95dba18d487bdd49e2b396b50dd59e806c5c85a",
         },
     ),
@@ -110,7 +112,7 @@ CASES: dict[str, tuple[str, tuple[str, ...], dict[str, str]]] = {
         "spiral",
         ("--set", "mode=inprocess", "--set", "actuators=full"),
         {
-            "summary.json": "39e0d086aa01d36252f6cd3c6a075757f3b73c4dad4c61b406d33d70f565d363",
+            "summary.json": "fc543934ddc36cf54c9b48c486dc3757acf90b1464fc58defa54011d4e11b4fd",
             "timeseries.npz": "481ee4fa86d503ca5667d19f0ffcc7fe63b64d9f9cc17f5fa01bafa3fe4fdf89",
         },
     ),
