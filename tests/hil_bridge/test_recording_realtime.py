@@ -6,6 +6,7 @@ the same scenario; ``inspect`` reads both.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
@@ -16,6 +17,7 @@ from hil_bridge.cli import main
 from hil_bridge.commands.inspect import inspect
 from hil_bridge.commands.replay import replay
 from hil_bridge.recording import channels, read_messages
+from tests.hil_bridge.realtime_checks import skip_if_starved
 from tests.hil_bridge.recording_checks import schema_errors
 
 pytestmark = [pytest.mark.realtime, pytest.mark.slow]
@@ -80,7 +82,14 @@ def test_inspect_reads_both_modes(runs: dict[str, Path]) -> None:
         assert s["timing"]["ticks"] == TICKS, mode
         assert s["timing"]["can"]["frames_recorded"] > 5 * TICKS, mode
         assert s["timing"]["uart"]["jetson_to_stm32"]["max_bytes_per_tick"] > 0, mode
-        assert s["states"]["ticks"].get("TRACKING", 0) > TICKS // 2, mode
+        assert sum(s["states"]["ticks"].values()) == TICKS, mode
+
+
+def test_inspect_finds_the_firmware_tracking_in_both_modes(runs: dict[str, Path]) -> None:
+    # a starved real-time run resets the firmware to BOOT by its watchdog, as on the robot
+    skip_if_starved(json.loads((runs["realtime"].parent / "summary.json").read_text()))
+    for mode, path in runs.items():
+        assert inspect(path)["states"]["ticks"].get("TRACKING", 0) > TICKS // 2, mode
 
 
 def test_replay_reproduces_either_recording(runs: dict[str, Path]) -> None:
