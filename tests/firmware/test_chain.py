@@ -13,6 +13,8 @@ from hil_bridge import assembly, config
 from hil_bridge.modes import inprocess
 from hil_bridge.summary import RunResult
 
+pytestmark = pytest.mark.slow  # whole spirals through the full actuator chain
+
 
 @cache
 def _run(*overrides: str) -> RunResult:

@@ -34,6 +34,8 @@ from hil_bridge import config
 from hil_bridge.commands import reproduce
 from hil_bridge.modes import inprocess
 
+pytestmark = pytest.mark.slow  # the paper's whole runs against the derived error bound
+
 
 def recorded(name: str, kind: str, duration_s: float) -> list[tuple[Measurement, Reference]]:
     """Inputs of a float closed-loop run at β = 5 (ideal sensors)."""

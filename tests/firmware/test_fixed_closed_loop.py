@@ -15,6 +15,8 @@ from hil_bridge.commands.vectors import trace_run
 from hil_bridge.errors import ScenarioError
 from hil_bridge.modes import inprocess
 
+pytestmark = pytest.mark.slow  # the paper's whole runs through the fixed-point law
+
 AXES = ("x", "y", "z", "theta")
 FLOOR = {"x": 1e-3, "y": 1e-3, "z": 1e-3, "theta": 1e-3}  # [m, m, m, rad]
 

@@ -25,6 +25,8 @@ from hil_bridge.cli import main
 from hil_bridge.commands.replay import replay
 from hil_bridge.ports.taps import ReplayHal
 
+pytestmark = pytest.mark.slow  # whole runs with the C and the Python firmware
+
 QUIET = ["--quiet", "--set", "output.figures=false"]
 
 

@@ -22,6 +22,8 @@ from firmware_py.stm32 import c_law
 from firmware_py.stm32.vectors import load_vectors
 from hil_bridge.cli import main
 
+pytestmark = pytest.mark.slow  # cross builds and QEMU boots
+
 FLASH_BYTES = 1024 * 1024  # STM32F405xG
 SRAM_BYTES = 128 * 1024
 QEMU_TIMEOUT_S = 120  # [s] the 5000 ticks take ~3 s of wall time

@@ -23,6 +23,8 @@ from hil_bridge.errors import BridgeError
 from hil_bridge.modes import inprocess, lockstep, realtime
 from hil_bridge.summary import RunResult
 
+pytestmark = pytest.mark.slow  # full-chain runs in every mode
+
 # 30 s of the spiral at β = 5, ideal links: surge over capacity and the reversal hold at work
 FULL = ("actuators=full", "beta=5", "duration_s=30", "link.ideal=true", "output.mcap=false")
 

@@ -15,6 +15,8 @@ from hil_bridge import config, figures
 from hil_bridge.modes import inprocess
 from hil_bridge.timeseries import FloatArray
 
+pytestmark = pytest.mark.slow  # runs that draw every figure
+
 DT_S = 0.02  # [s] one control tick
 
 

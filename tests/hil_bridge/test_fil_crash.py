@@ -18,6 +18,8 @@ from hil_bridge.commands.replay import replay
 from hil_bridge.errors import RecordingError
 from hil_bridge.recording import read_messages, recover, summarize
 
+pytestmark = pytest.mark.slow  # runs killed and recovered
+
 REPO_ROOT = Path(__file__).resolve().parents[2]  # the child imports the packages from here
 LONG_RUN = ("duration_s=600", "output.figures=false")
 STARTED_BYTES = 120_000  # [B] a few closed 64 KiB chunks (compressed) on disk

@@ -14,6 +14,8 @@ from hil_bridge.modes import inprocess, lockstep
 from protocols.mavlink_codec import STM32_COMPONENT_ID, STM32_SYSTEM_ID, jetson_encoder
 from protocols.mavlink_messages import CommandLong
 
+pytestmark = pytest.mark.slow  # lockstep runs of every controller against in-process
+
 
 def _scn(name: str, *overrides: str) -> config.Config:
     return config.load(name).with_overrides(("output.figures=false", *overrides))

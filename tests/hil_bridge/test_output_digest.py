@@ -39,6 +39,8 @@ import pytest
 
 from hil_bridge.cli import main
 
+pytestmark = pytest.mark.slow  # seven whole runs, hashed
+
 SHORT = ("--set", "duration_s=20")  # [s] of simulated time for the short runs
 FAULTS = (
     "--fault", "uart.jetson:bit_errors@4+2", "--fault", "can.bus:corrupt@7+2",

@@ -15,6 +15,8 @@ from hil_bridge import config
 from hil_bridge.errors import ScenarioError
 from hil_bridge.modes import lockstep
 
+pytestmark = pytest.mark.slow  # runs at each wire resolution
+
 KEYS_AND_LSB = [
     ("sensors.depth_quantization_m", "DEPTH.Depth", 1e-4),
     ("sensors.yaw_quantization_rad", "IMU_YAW.Yaw", 1e-4),
