@@ -17,7 +17,10 @@ from firmware_py.stm32 import c_law
 
 ARM_GCC = "arm-none-eabi-gcc"
 QEMU = "qemu-system-arm"
-APT_HINT = "apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm"
+APT_HINT = (
+    "apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm; "
+    "the machine's tools, not an issue: .ci/run installs them"
+)
 
 
 @pytest.fixture(scope="session")
@@ -25,7 +28,7 @@ def clib() -> ctypes.CDLL:
     """The native build of firmware_c/ (built on first use)."""
     problem = c_law.toolchain_problem()
     if problem is not None:
-        pytest.skip(f"C firmware tests skipped: {problem}")
+        pytest.skip(f"C firmware tests skipped: {problem} (the machine's tools, not an issue)")
     return c_law.load_library()
 
 
@@ -35,7 +38,10 @@ def arm_toolchain() -> str:
     if shutil.which(ARM_GCC) is None:
         pytest.skip(f"STM32 cross-build tests skipped: {ARM_GCC} not found ({APT_HINT})")
     if c_law.toolchain_problem() is not None:
-        pytest.skip(f"STM32 cross-build tests skipped: {c_law.toolchain_problem()}")
+        pytest.skip(
+            f"STM32 cross-build tests skipped: {c_law.toolchain_problem()} "
+            "(the machine's tools, not an issue)"
+        )
     return "arm-none-eabi-"
 
 

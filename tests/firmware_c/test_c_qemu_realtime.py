@@ -67,7 +67,8 @@ def runs(qemu_binary: str) -> Iterator[dict[str, Any]]:
         pytest.skip(
             "real-time QEMU criteria skipped: the machine was busy (world missed periods "
             f"{busy}; the image's stale input ticks {stale or 'none'}, load average "
-            f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs)"
+            f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs; issue 13 removes it with a "
+            "faster input path for the image)"
         )
     yield {"qemu": q, "fixed": f}
 

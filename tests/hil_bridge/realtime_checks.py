@@ -25,5 +25,5 @@ def skip_if_starved(summary: dict[str, Any]) -> None:
         pytest.skip(
             f"real-time run starved by the machine: {missed} missed periods (world "
             f"{timing['world'].get('missed_periods')}, firmware {stm32.get('missed_periods')}); "
-            f"load average {os.getloadavg()[0]:.1f}"
+            f"load average {os.getloadavg()[0]:.1f}; issue 12 removes it with a cheaper tick"
         )
