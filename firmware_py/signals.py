@@ -54,6 +54,10 @@ class Measurement:
     u: float = 0.0  # [m/s] DVL surge velocity (BSC baseline only)
     r: float = 0.0  # [rad/s] IMU yaw rate (BSC baseline only)
     w: float = 0.0  # [m/s] DVL heave velocity, z up (BSC baseline only)
+    # [ticks] per observer channel (surge, yaw, heave): the ticks missed before this
+    # sample, whose value the firmware replaced by the observer's prediction (0: the last
+    # tick's sample was measured too, or this one is itself a prediction)
+    gaps: tuple[int, int, int] = (0, 0, 0)
 
 
 @dataclass(frozen=True, slots=True)

@@ -47,5 +47,5 @@ class FloatFirmware:
         """control_step, then the LESO update with the saturated τ (SPEC §7)."""
         self.state, out = control_step(self.params, self.state, meas, ref)
         applied = out.tau
-        self.state = observer_step(self.params, self.state, applied)
+        self.state = observer_step(self.params, self.state, applied, meas.gaps)
         return TickResult(control=out, applied=applied)

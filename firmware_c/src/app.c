@@ -170,6 +170,7 @@ static void cold_start(tasr_app_t *app)
     app->has_hold = 0;
     memset(app->pending, 0, sizeof app->pending);
     memset(app->accepted, 0, sizeof app->accepted);
+    memset(app->missed, 0, sizeof app->missed);
     app->has_meas_xy = 0;
 }
 
@@ -884,18 +885,37 @@ static void rest_lost_channels(tasr_app_t *app)
     }
 }
 
+/* app._gaps: each channel's missed ticks before this sample (0 for a predicted one), the
+ * runs counted on; no prediction (a fresh law, no observer): no runs */
+static void count_gaps(tasr_app_t *app, const int predicted[3], int observing, int32_t gaps[3])
+{
+    for (int i = 0; i < 3; i++) {
+        gaps[i] = 0;
+        if (!observing) {
+            app->missed[i] = 0;
+        } else if (predicted[i]) {
+            app->missed[i]++;
+        } else {
+            gaps[i] = app->missed[i];
+            app->missed[i] = 0;
+        }
+    }
+}
+
 /* app._measurement: each accepted new sample, else the prediction, else the last sample;
- * without the heading the position is not used either */
-static void measurement(const tasr_app_t *app, const prediction_t *pred, double m[7])
+ * without the heading the position is not used either; each observer channel's gap */
+static void measurement(tasr_app_t *app, const prediction_t *pred, double m[7], int32_t gaps[3])
 {
     const int32_t *acc = app->accepted;
     const int32_t *lost = app->lost;
+    int predicted[3] = {0, 0, 0}; /* surge, yaw, heave */
     if (acc[TASR_IN_FIX] && !lost[TASR_IN_FIX] && !lost[TASR_IN_YAW]) {
         m[0] = app->fix[0];
         m[1] = app->fix[1];
     } else if (pred->has) {
         m[0] = pred->x;
         m[1] = pred->y;
+        predicted[0] = 1;
     } else {
         m[0] = app->fix[0];
         m[1] = app->fix[1];
@@ -906,6 +926,7 @@ static void measurement(const tasr_app_t *app, const prediction_t *pred, double 
         m[2] = app->fix_z; /* the fix's z stands in for a lost depth sensor */
     } else if (pred->has) {
         m[2] = pred->z;
+        predicted[2] = 1;
     } else {
         m[2] = app->z;
     }
@@ -913,6 +934,7 @@ static void measurement(const tasr_app_t *app, const prediction_t *pred, double 
         m[3] = app->yaw;
     } else if (pred->has) {
         m[3] = wrap_pi(pred->theta);
+        predicted[1] = 1;
     } else {
         m[3] = app->yaw;
     }
@@ -921,11 +943,12 @@ static void measurement(const tasr_app_t *app, const prediction_t *pred, double 
     m[4] = app->has_vel ? app->vel[0] : 0.0;
     m[5] = app->yaw_rate;
     m[6] = app->has_vel ? app->vel[1] : 0.0;
+    count_gaps(app, predicted, pred->has, gaps);
 }
 
 /* FixedControlLaw.tick / FixedControlChain.tick: the HAL edge (float32, lroundf, counted),
  * then the law, or the chain with the allocation and the PWM map */
-static void law_tick(tasr_app_t *app, int64_t now, const double m[7],
+static void law_tick(tasr_app_t *app, int64_t now, const double m[7], const int32_t gaps[3],
                      const tasr_reference_t *ref)
 {
     const tasr_app_config_t *cfg = app->cfg;
@@ -939,6 +962,7 @@ static void law_tick(tasr_app_t *app, int64_t now, const double m[7],
     tasr_meas_q_t mq;
     tasr_ref_q_t rq;
     tasr_edge_measurement(now, fm, &mq, cs->law.sat);
+    memcpy(mq.gaps, gaps, sizeof mq.gaps);
     tasr_edge_reference(ref->t_us, fr, &rq, cs->law.sat);
     rep->branch_before = cs->branch;
     if (cfg->full_chain) {
@@ -1447,7 +1471,8 @@ void tasr_app_tick(tasr_app_t *app, const tasr_hal_t *hal)
     }
     if (is_control(app->state) && ref != 0 && app->control) {
         double m[7];
-        measurement(app, &pred, m);
+        int32_t gaps[3];
+        measurement(app, &pred, m, gaps);
         int degraded = app->state == TASR_STATE_DEGRADED && app->has_hold;
         tasr_reference_t law_ref = *ref;
         if (degraded) { /* app.hold_reference: stay at (x, y), depth and heading held */
@@ -1460,7 +1485,7 @@ void tasr_app_tick(tasr_app_t *app, const tasr_hal_t *hal)
             law_ref.theta = theta;
             rest_lost_channels(app);
         }
-        law_tick(app, now, m, &law_ref);
+        law_tick(app, now, m, gaps, &law_ref);
         if (degraded) {
             rest_lost_channels(app);
         }
@@ -1478,6 +1503,7 @@ void tasr_app_tick(tasr_app_t *app, const tasr_hal_t *hal)
         app->meas_xy[1] = m[1];
         rep->has_measurement = 1;
         memcpy(rep->meas, m, sizeof rep->meas);
+        memcpy(rep->gaps, gaps, sizeof rep->gaps);
         rep->has_reference = 1;
         rep->reference = law_ref;
     } else {

@@ -14,5 +14,5 @@ void tasr_chain_tick(const tasr_chain_params_t *p, tasr_chain_state_t *s, const 
     }
     tasr_pwm_frame(&p->pwm, alloc->F_q, alloc->gamma_q, TASR_PWM_RUN,
                    &s->counters[TASR_CHAIN_PWM_COUNTERS], pulses);
-    tasr_observer_step(&p->law, &s->law, alloc->tau_u_q, alloc->tau_w_q, alloc->tau_r_q);
+    tasr_observer_step(&p->law, &s->law, alloc->tau_u_q, alloc->tau_w_q, alloc->tau_r_q, m->gaps);
 }

@@ -253,19 +253,19 @@ void tasr_control_step(const tasr_law_params_t *p, tasr_control_state_t *s,
 }
 
 void tasr_observer_step(const tasr_law_params_t *p, tasr_control_state_t *s, int32_t tau_u,
-                        int32_t tau_w, int32_t tau_r)
+                        int32_t tau_w, int32_t tau_r, const int32_t gaps[3])
 {
     if (p->kind == TASR_BSC) {
         return;
     }
-    tasr_leso_step(&p->leso_u, &s->leso_u, s->s, tau_u, s->sat);
-    tasr_leso_step(&p->leso_r, &s->leso_r, s->theta, tau_r, s->sat);
-    tasr_leso_step(&p->leso_w, &s->leso_w, s->z, tau_w, s->sat);
+    tasr_leso_step(&p->leso_u, &s->leso_u, s->s, tau_u, gaps[0], s->sat);
+    tasr_leso_step(&p->leso_r, &s->leso_r, s->theta, tau_r, gaps[1], s->sat);
+    tasr_leso_step(&p->leso_w, &s->leso_w, s->z, tau_w, gaps[2], s->sat);
 }
 
 void tasr_law_tick(const tasr_law_params_t *p, tasr_control_state_t *s, const tasr_meas_q_t *m,
                    const tasr_ref_q_t *ref, tasr_control_out_t *out)
 {
     tasr_control_step(p, s, m, ref, out);
-    tasr_observer_step(p, s, out->tau_u, out->tau_w, out->tau_r);
+    tasr_observer_step(p, s, out->tau_u, out->tau_w, out->tau_r, m->gaps);
 }

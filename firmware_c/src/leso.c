@@ -26,12 +26,21 @@ int32_t tasr_leso_innovation(const tasr_leso_params_t *p, int32_t z1, int32_t y,
 }
 
 void tasr_leso_step(const tasr_leso_params_t *p, tasr_leso_state_t *s, int32_t y, int32_t tau,
-                    uint32_t *sat)
+                    int32_t gap, uint32_t *sat)
 {
     uint32_t *cnt = sat + p->sat_index;
     int32_t e = tasr_leso_innovation(p, s->z1, y, &cnt[0]);
+    int32_t nb1 = p->nb1;
+    int32_t nb2 = p->nb2;
+    int32_t nb3 = p->nb3;
+    if (gap > 0) {
+        const int32_t *k = &p->gap_nb[3 * ((gap < TASR_LESO_GAP_MAX ? gap : TASR_LESO_GAP_MAX) - 1)];
+        nb1 = k[0];
+        nb2 = k[1];
+        nb3 = k[2];
+    }
     /* z1 + T (z2 - beta1 e) */
-    int64_t acc1 = q_mac(q_mac(q_lsl(s->z1, p->g1), p->t1, s->z2), p->nb1, e);
+    int64_t acc1 = q_mac(q_mac(q_lsl(s->z1, p->g1), p->t1, s->z2), nb1, e);
     int32_t z1;
     if (p->modular) {
         z1 = q_wrap32(q_rshift_round(acc1, p->g1)); /* arc length: modulo 2^32 by design */
@@ -39,10 +48,10 @@ void tasr_leso_step(const tasr_leso_params_t *p, tasr_leso_state_t *s, int32_t y
         z1 = q_sat_round(acc1, p->g1, &cnt[1]);
     }
     /* z2 + T (z3 - beta2 e + b tau) */
-    int64_t acc2 = q_mac(q_mac(q_mac(q_lsl(s->z2, p->g2), p->t2, s->z3), p->nb2, e), p->tb, tau);
+    int64_t acc2 = q_mac(q_mac(q_mac(q_lsl(s->z2, p->g2), p->t2, s->z3), nb2, e), p->tb, tau);
     int32_t z2 = q_sat_round(acc2, p->g2, &cnt[2]);
     /* z3 - T beta3 e */
-    int32_t z3 = q_sat_round(q_mac(q_lsl(s->z3, p->g3), p->nb3, e), p->g3, &cnt[3]);
+    int32_t z3 = q_sat_round(q_mac(q_lsl(s->z3, p->g3), nb3, e), p->g3, &cnt[3]);
     s->z1 = z1;
     s->z2 = z2;
     s->z3 = z3;

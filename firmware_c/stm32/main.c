@@ -97,7 +97,7 @@ int main(void)
         const int32_t *row = target_inputs[k];
         uint32_t t0 = board_systick_value();
         tasr_meas_q_t m = {(int64_t)(uint32_t)row[0], row[1], row[2], row[3], row[4],
-                           row[5], row[6], row[7]};
+                           row[5], row[6], row[7], {0, 0, 0}};
         tasr_ref_q_t r = {(int64_t)(uint32_t)row[0], row[8],  row[9],  row[10], row[11],
                           row[12], row[13], row[14], row[15], row[16], row[17]};
         tasr_control_out_t out;

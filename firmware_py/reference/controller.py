@@ -14,6 +14,7 @@ k−1: the discrete LESO of Eq. 44 is causal without an extra delay.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -32,8 +33,14 @@ from firmware_py.reference.backstepping import (
     saturate,
     x_bar,
 )
-from firmware_py.reference.leso import LesoState, leso_init, leso_step, wrap_pi
-from firmware_py.reference.params import ControllerKind, ControllerParams
+from firmware_py.reference.leso import (
+    LesoState,
+    gap_gain_table,
+    leso_init,
+    leso_step,
+    wrap_pi,
+)
+from firmware_py.reference.params import ControllerKind, ControllerParams, LesoChannel
 from firmware_py.reference.td import TdState, td_init, td_step
 from firmware_py.signals import Measurement, Reference, Wrench
 
@@ -210,10 +217,32 @@ def control_step(
     return state, out
 
 
-def observer_step(p: ControllerParams, s: ControllerState, applied: Wrench) -> ControllerState:
-    """Eq. 44 for the three channels with this tick's measurements and the applied τ."""
+@functools.cache
+def _gap_gains(ch: LesoChannel) -> tuple[tuple[float, float, float], ...]:
+    return gap_gain_table(ch)
+
+
+def _leso(
+    ch: LesoChannel, s: LesoState, y: float, tau: float, *, gap: int, wrap: bool = False
+) -> LesoState:
+    gains = _gap_gains(ch) if gap > 0 else ()
+    return leso_step(ch, s, y, tau, wrap=wrap, gap=gap, gains=gains)
+
+
+def observer_step(
+    p: ControllerParams,
+    s: ControllerState,
+    applied: Wrench,
+    gaps: tuple[int, int, int] = (0, 0, 0),
+) -> ControllerState:
+    """Eq. 44 for the three channels with this tick's measurements and the applied τ.
+
+    ``gaps``: the ticks each channel (surge, yaw, heave) missed before this sample
+    (:attr:`Measurement.gaps`).
+    """
     if p.kind is ControllerKind.BSC:
         return s  # the baseline has no observer
+    gap_u, gap_r, gap_w = gaps
     return ControllerState(
         started=s.started,
         yaw_raw_prev=s.yaw_raw_prev,
@@ -222,9 +251,9 @@ def observer_step(p: ControllerParams, s: ControllerState, applied: Wrench) -> C
         x_prev=s.x_prev,
         y_prev=s.y_prev,
         z=s.z,
-        leso_u=leso_step(p.leso_u, s.leso_u, s.s, applied.tau_u),
-        leso_r=leso_step(p.leso_r, s.leso_r, s.theta, applied.tau_r, wrap=True),
-        leso_w=leso_step(p.leso_w, s.leso_w, s.z, applied.tau_w),
+        leso_u=_leso(p.leso_u, s.leso_u, s.s, applied.tau_u, gap=gap_u),
+        leso_r=_leso(p.leso_r, s.leso_r, s.theta, applied.tau_r, gap=gap_r, wrap=True),
+        leso_w=_leso(p.leso_w, s.leso_w, s.z, applied.tau_w, gap=gap_w),
         td_u=s.td_u,
         td_r=s.td_r,
         u_d_prev=s.u_d_prev,

@@ -439,6 +439,9 @@ class FirmwareApp:
         self.hold: tuple[float, float] | None = None  # DEGRADED: (z [m], θ [rad]) held
         self._pending: dict[str, _Pending | None] = dict.fromkeys(AGED_INPUTS)
         self._accepted: dict[str, bool] = dict.fromkeys(AGED_INPUTS, False)  # this tick
+        # [ticks] per observer channel (surge, yaw, heave): the run of ticks whose sample was
+        # the observer's prediction, handed to the law with the next measured sample
+        self._missed = [0, 0, 0]
         self._meas_xy: tuple[float, float] | None = None  # the position the law used
 
     # --- detections ----------------------------------------------------------------------
@@ -947,19 +950,24 @@ class FirmwareApp:
     def _measurement(self, now: int, pred: Prediction | None) -> Measurement:
         """This tick's measurement for the law: each accepted new sample, else the
         observer's prediction (a refused, missing or lost input), else the last sample.
-        Without the heading the position is not used either (it enters in the body frame)."""
+        Without the heading the position is not used either (it enters in the body frame).
+        Each observer channel's gap (the ticks it was fed its prediction before this
+        measured sample) goes with it."""
         acc, lost = self._accepted, self.lost
         assert self.fix is not None and self.yaw is not None and self.z is not None
+        predicted = [False, False, False]  # surge, yaw, heave
         if acc["fix"] and not lost["fix"] and not lost["yaw"]:
             x, y = self.fix
         elif pred is not None:
             x, y = pred.x, pred.y
+            predicted[0] = True
         else:
             x, y = self.fix
         if acc["yaw"] and not lost["yaw"]:
             yaw = self.yaw
         elif pred is not None:
             yaw = _wrap_pi(pred.theta)
+            predicted[1] = True
         else:
             yaw = self.yaw
         if acc["depth"] and not lost["depth"]:
@@ -968,13 +976,29 @@ class FirmwareApp:
             z = self.fix_z  # the fix's z stands in for a lost depth sensor
         elif pred is not None:
             z = pred.z
+            predicted[2] = True
         else:
             z = self.z
+        gaps = self._gaps(predicted, pred is not None)
         # the velocities (the BSC baseline's feedback; the LESO laws ignore them): the last
         # accepted samples, held — no observer stands in, and the state machine fails safe
         # when a law that needs them has lost them
         u, w = self.vel if self.vel is not None else (0.0, 0.0)
-        return Measurement(now, x, y, z, yaw, u, self.yaw_rate, w)
+        return Measurement(now, x, y, z, yaw, u, self.yaw_rate, w, gaps)
+
+    def _gaps(self, predicted: list[bool], observing: bool) -> tuple[int, int, int]:
+        """Each channel's missed ticks before this sample (0 for a predicted sample), and
+        the runs counted on; no prediction (a fresh law, no observer): no runs."""
+        missed = self._missed
+        gaps = [0, 0, 0]
+        for i in range(3):
+            if not observing:
+                missed[i] = 0
+            elif predicted[i]:
+                missed[i] += 1
+            else:
+                gaps[i], missed[i] = missed[i], 0
+        return gaps[0], gaps[1], gaps[2]
 
     def _start_tick(self, now: int) -> None:
         if not self._booted:

@@ -28,7 +28,7 @@ from fractions import Fraction
 
 from firmware_py.errors import ParameterError
 from firmware_py.reference.controller import ControllerState, ControlOutput
-from firmware_py.reference.leso import LesoState
+from firmware_py.reference.leso import LesoState, gap_gains_exact
 from firmware_py.reference.params import ControllerKind, ControllerParams, LesoChannel, TdParams
 from firmware_py.reference.td import TdState, fhan
 from firmware_py.signals import Measurement, Reference, Wrench
@@ -184,6 +184,7 @@ def _leso(
         True,
     )
     l3 = b.lin(f"Eq. 44 {name} z3", DOT_FRAC, [("-T b3", -T * beta3, INNOV_FRAC)], True)
+    gap_nb = _gap_constants(name, ch, (l1, y_frac), (l2, VEL_FRAC), (l3, DOT_FRAC))
     return LesoParamsQ(
         y_frac=y_frac,
         tau_frac=tau_frac,
@@ -199,7 +200,30 @@ def _leso(
         g3=l3.g,
         nb3=l3.c[0],
         sat_index=sat_index,
+        gap_nb=gap_nb,
     )
+
+
+def _gap_constants(name: str, ch: LesoChannel, *accumulators: tuple[Lin, int]) -> tuple[int, ...]:
+    """−K1, −K2, −K3 of gaps 1..GAP_MAX in the formats of nb1, nb2, nb3 (the guards the
+    regular constants chose), each checked as they are: an int32, no int64 overflow."""
+    out: list[int] = []
+    for n, gains in enumerate(gap_gains_exact(ch.omega0, ch.T), 1):
+        for i, (k, (lin, out_frac)) in enumerate(zip(gains, accumulators, strict=True)):
+            nb_index = 1 if i < 2 else 0  # nb1, nb2 follow T in their Lin; nb3 is alone
+            frac = out_frac + lin.g - INNOV_FRAC
+            raw = round_q(-k, frac)
+            others = sum(abs(c) for j, c in enumerate(lin.c) if j != nb_index)
+            bound = ((1 << 31) << lin.g) + ((others + abs(raw)) << 31)
+            if abs(raw) > CONST_MAX or bound >= ACC_LIMIT:
+                raise ParameterError(
+                    f"Eq. 44 {name} gap {n}: K{i + 1}",
+                    float(k),
+                    "a gain that fits the accumulator of the regular one (int32, no int64 "
+                    "overflow)",
+                )
+            out.append(raw)
+    return tuple(out)
 
 
 def _td(b: _Builder, name: str, tp: TdParams, sat_index: int) -> TdParamsQ:
@@ -432,7 +456,7 @@ _REF_EDGE = (
 def measurement_q(m: Measurement, counters: list[int] | None = None) -> MeasurementQ:
     """One tick's measurements in the firmware's formats (see :func:`edge_q`)."""
     x, y, z, yaw, u, r, w = _edges((m.x, m.y, m.z, m.yaw, m.u, m.r, m.w), _MEAS_EDGE, counters)
-    return MeasurementQ(t_us=m.t_us, x=x, y=y, z=z, yaw=yaw, u=u, r=r, w=w)
+    return MeasurementQ(t_us=m.t_us, x=x, y=y, z=z, yaw=yaw, u=u, r=r, w=w, gaps=m.gaps)
 
 
 def reference_q(r: Reference, counters: list[int] | None = None) -> ReferenceQ:
@@ -658,7 +682,7 @@ class FixedControlLaw:
         started = state.started
         state, out = control_step_q(pq, state, mq, rq)
         applied, pulses = self.actuate(out)
-        state = observer_step_q(pq, state, applied)
+        state = observer_step_q(pq, state, applied, mq.gaps)
         self.state = state
         self._s_line = unwrap_mod32(out.s, self._s_line) if started else out.s
         if self.trace is not None:

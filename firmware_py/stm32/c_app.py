@@ -347,6 +347,7 @@ class AppReportC(ctypes.Structure):
         ("age_us", i64 * N_INPUTS),
         ("has_measurement", i32),
         ("meas", f64 * 7),
+        ("gaps", i32 * 3),
         ("has_reference", i32),
         ("reference", ReferenceC),
         ("has_result", i32),
@@ -1024,7 +1025,10 @@ class CFirmwareApp:
         meas = None
         if rep.has_measurement:
             m = rep.meas
-            meas = Measurement(rep.t_us, m[0], m[1], m[2], m[3], m[4], m[5], m[6])
+            g = rep.gaps
+            meas = Measurement(
+                rep.t_us, m[0], m[1], m[2], m[3], m[4], m[5], m[6], (g[0], g[1], g[2])
+            )
         ref = None
         if rep.has_reference:
             r = rep.reference

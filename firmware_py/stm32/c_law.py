@@ -66,6 +66,7 @@ from firmware_py.stm32.control_q import (
 )
 from firmware_py.stm32.leso_q import LesoStateQ
 from firmware_py.stm32.pwm import PwmMode, PwmParams, pwm_frame
+from firmware_py.stm32.qformats import LESO_GAP_MAX as GAP_MAX
 from firmware_py.stm32.qformats import N_SAT
 from firmware_py.stm32.td_q import TdStateQ
 from firmware_py.stm32.vectors import HEADER, N_INPUT, GoldenVectors, Mismatch, inputs_of
@@ -196,10 +197,13 @@ def _i32_fields(*names: str) -> list[tuple[str, Any]]:
 class LesoParams(ctypes.Structure):
     """tasr_leso_params_t"""
 
-    _fields_ = _i32_fields(
-        "y_frac", "tau_frac", "modular", "wrap", "g1", "t1", "nb1", "g2", "t2", "nb2", "tb",
-        "g3", "nb3", "sat_index",
-    )  # fmt: skip
+    _fields_ = [
+        *_i32_fields(
+            "y_frac", "tau_frac", "modular", "wrap", "g1", "t1", "nb1", "g2", "t2", "nb2", "tb",
+            "g3", "nb3", "sat_index",
+        ),
+        ("gap_nb", i32 * (3 * GAP_MAX)),
+    ]  # fmt: skip
 
 
 class LesoState(ctypes.Structure):
@@ -254,7 +258,7 @@ class LawParams(ctypes.Structure):
 class MeasQ(ctypes.Structure):
     """tasr_meas_q_t"""
 
-    _fields_ = [("t_us", i64), *_i32_fields("x", "y", "z", "yaw", "u", "r", "w")]
+    _fields_ = [("t_us", i64), *_i32_fields("x", "y", "z", "yaw", "u", "r", "w"), ("gaps", i32 * 3)]
 
 
 class RefQ(ctypes.Structure):
@@ -370,7 +374,7 @@ _P = ctypes.POINTER
 _SIGNATURES: dict[str, tuple[Any, list[Any]]] = {
     "tasr_control_step": (None, [_P(LawParams), _P(ControlState), _P(MeasQ), _P(RefQ),
                                  _P(ControlOut)]),
-    "tasr_observer_step": (None, [_P(LawParams), _P(ControlState), i32, i32, i32]),
+    "tasr_observer_step": (None, [_P(LawParams), _P(ControlState), i32, i32, i32, _P(i32)]),
     "tasr_law_tick": (None, [_P(LawParams), _P(ControlState), _P(MeasQ), _P(RefQ),
                              _P(ControlOut)]),
     "tasr_chain_tick": (None, [_P(ChainParams), _P(ChainState), _P(MeasQ), _P(RefQ),
@@ -466,7 +470,7 @@ def pwm_params_c(p: PwmParams) -> PwmParamsC:
 
 def meas_c(m: MeasurementQ) -> MeasQ:
     """An integer measurement in C."""
-    return MeasQ(m.t_us, m.x, m.y, m.z, m.yaw, m.u, m.r, m.w)
+    return MeasQ(m.t_us, m.x, m.y, m.z, m.yaw, m.u, m.r, m.w, (i32 * 3)(*m.gaps))
 
 
 def ref_c(r: ReferenceQ) -> RefQ:
@@ -511,7 +515,7 @@ def out_from_c(o: ControlOut, sat: Sequence[int]) -> ControlOutputQ:
 
 
 def _meas_from_c(m: MeasQ) -> MeasurementQ:
-    return MeasurementQ(m.t_us, m.x, m.y, m.z, m.yaw, m.u, m.r, m.w)
+    return MeasurementQ(m.t_us, m.x, m.y, m.z, m.yaw, m.u, m.r, m.w, tuple(m.gaps))
 
 
 def _ref_from_c(r: RefQ) -> ReferenceQ:
@@ -546,6 +550,8 @@ class _CCore:
         sat = self.state.sat
         self.lib.tasr_edge_measurement(meas.t_us, fm, ctypes.byref(self.meas), sat)
         self.lib.tasr_edge_reference(ref.t_us, fr, ctypes.byref(self.ref), sat)
+        gaps = self.meas.gaps
+        gaps[0], gaps[1], gaps[2] = meas.gaps
 
     def control_step(self) -> ControlOutputQ:
         """``tasr_control_step``: the outputs, with the counters after the step."""
@@ -556,8 +562,11 @@ class _CCore:
         return out_from_c(self.out, self.state.sat)
 
     def observer_step(self, applied: tuple[int, int, int]) -> None:
-        """``tasr_observer_step`` with the τ applied this tick (Q8.23, Q8.23, Q3.28)."""
-        self.lib.tasr_observer_step(ctypes.byref(self.law), ctypes.byref(self.state), *applied)
+        """``tasr_observer_step`` with the τ applied this tick (Q8.23, Q8.23, Q3.28) and
+        the measurement's gaps."""
+        self.lib.tasr_observer_step(
+            ctypes.byref(self.law), ctypes.byref(self.state), *applied, self.meas.gaps
+        )
 
     def inputs(self) -> tuple[MeasurementQ, ReferenceQ]:
         """This tick's integer inputs, as the Python records."""

@@ -128,6 +128,8 @@ class MeasurementQ:
     u: int = 0  # [m/s] Q5.26 measured velocities (DVL u, w; IMU r): BSC baseline only
     r: int = 0  # [rad/s] Q5.26
     w: int = 0  # [m/s] Q5.26
+    # [ticks] surge, yaw, heave: missed ticks before this sample (Measurement.gaps)
+    gaps: tuple[int, int, int] = (0, 0, 0)
 
 
 @dataclass(frozen=True, slots=True)
@@ -430,20 +432,26 @@ def _r_d_dot_eq26(
 
 
 def observer_step_q(
-    p: LawParamsQ, s: ControlStateQ, applied: tuple[int, int, int]
+    p: LawParamsQ,
+    s: ControlStateQ,
+    applied: tuple[int, int, int],
+    gaps: tuple[int, int, int] = (0, 0, 0),
 ) -> ControlStateQ:
     """Eq. 44 for the three channels with this tick's measurements and the applied τ.
 
     ``applied`` = (τu [Q8.23], τw [Q8.23], τr [Q3.28]): the saturated command, or the
-    achieved τ after allocation. The baseline BSC has no observer.
+    achieved τ after allocation; ``gaps``: the ticks each channel (surge, yaw, heave)
+    missed before this sample (:attr:`MeasurementQ.gaps`). The baseline BSC has no
+    observer.
     """
     if p.kind is BSC:
         return s
     cnt = list(s.sat)
     tau_u, tau_w, tau_r = applied
-    lu = leso_step_q(p.leso_u, s.leso_u, s.s, tau_u, cnt)
-    lr = leso_step_q(p.leso_r, s.leso_r, s.theta, tau_r, cnt)
-    lw = leso_step_q(p.leso_w, s.leso_w, s.z, tau_w, cnt)
+    gap_u, gap_r, gap_w = gaps
+    lu = leso_step_q(p.leso_u, s.leso_u, s.s, tau_u, cnt, gap=gap_u)
+    lr = leso_step_q(p.leso_r, s.leso_r, s.theta, tau_r, cnt, gap=gap_r)
+    lw = leso_step_q(p.leso_w, s.leso_w, s.z, tau_w, cnt, gap=gap_w)
     return ControlStateQ(
         started=s.started,
         yaw_raw_prev=s.yaw_raw_prev,
@@ -468,4 +476,4 @@ def tick_q(
 ) -> tuple[ControlStateQ, ControlOutputQ]:
     """One whole tick with ideal actuators: control step, then the LESO with the saturated τ."""
     state, out = control_step_q(p, s, m, ref)
-    return observer_step_q(p, state, (out.tau_u, out.tau_w, out.tau_r)), out
+    return observer_step_q(p, state, (out.tau_u, out.tau_w, out.tau_r), m.gaps), out

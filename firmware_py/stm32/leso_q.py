@@ -13,13 +13,17 @@ the accumulator's format (Q(f_out + G)); T·β3 = 857.5 (surge) is thus never fo
 β3 = 42875 times a small e, and T = 0.02 s keeps 27+ significant bits. The guards G are
 chosen when the constants are built (:func:`firmware_py.stm32.binding.params_q`) as the
 largest for which every constant fits int32 and no accumulator can reach 2^63.
+
+The first sample after n missed ticks (their values the observer's own prediction) is
+corrected with the constants ``gap_nb`` holds for that n in place of −Tβ1, −Tβ2, −Tβ3
+(:func:`firmware_py.reference.leso.gap_gains`, in the same formats and guards).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from firmware_py.stm32.qformats import INNOV_FRAC
+from firmware_py.stm32.qformats import INNOV_FRAC, LESO_GAP_MAX
 from firmware_py.stm32.qmath import (
     INT32_MAX,
     INT32_MIN,
@@ -50,6 +54,8 @@ class LesoParamsQ:
     g3: int  # guard bits of the z3 accumulator
     nb3: int  # −T β3 [1/s²] for e (Q28): fraction bits 21 + g3 − 28
     sat_index: int  # first of this channel's 4 saturation counters (e, z1, z2, z3)
+    # −K1, −K2, −K3 (formats of nb1, nb2, nb3) of gaps 1..LESO_GAP_MAX: gap n at 3(n−1)
+    gap_nb: tuple[int, ...] = ()
 
 
 @dataclass(frozen=True, slots=True)
@@ -86,19 +92,28 @@ def innovation_q(p: LesoParamsQ, z1: int, y: int, counters: list[int], index: in
     return sat_clamp(e << (INNOV_FRAC - p.y_frac), INT32_MIN, INT32_MAX, counters, index)
 
 
-def leso_step_q(p: LesoParamsQ, s: LesoStateQ, y: int, tau: int, counters: list[int]) -> LesoStateQ:
+def leso_step_q(
+    p: LesoParamsQ, s: LesoStateQ, y: int, tau: int, counters: list[int], *, gap: int = 0
+) -> LesoStateQ:
     """One forward-Euler step of Eq. 44 with measurement ``y`` and applied input ``tau``.
 
-    Counters (consecutive from ``p.sat_index``): innovation, z1, z2, z3.
+    ``gap``: the ticks missed before this sample; > 0 takes the correction constants of
+    ``min(gap, LESO_GAP_MAX)`` from ``p.gap_nb``. Counters (consecutive from
+    ``p.sat_index``): innovation, z1, z2, z3.
     """
     index_e = p.sat_index
     e = innovation_q(p, s.z1, y, counters, index_e)
-    acc1 = q_mac(q_mac(s.z1 << p.g1, p.t1, s.z2), p.nb1, e)  # z1 + T (z2 − β1 e)
+    nb1, nb2, nb3 = p.nb1, p.nb2, p.nb3
+    if gap > 0:
+        n = min(gap, LESO_GAP_MAX) - 1
+        i = (n << 1) + n  # 3 constants per gap
+        nb1, nb2, nb3 = p.gap_nb[i], p.gap_nb[i + 1], p.gap_nb[i + 2]
+    acc1 = q_mac(q_mac(s.z1 << p.g1, p.t1, s.z2), nb1, e)  # z1 + T (z2 − β1 e)
     if p.modular:
         z1 = wrap32(rshift_round(acc1, p.g1))  # arc length: modulo 2^32 by design
     else:
         z1 = _sat_round(acc1, p.g1, counters, index_e + 1)
-    acc2 = q_mac(q_mac(q_mac(s.z2 << p.g2, p.t2, s.z3), p.nb2, e), p.tb, tau)
+    acc2 = q_mac(q_mac(q_mac(s.z2 << p.g2, p.t2, s.z3), nb2, e), p.tb, tau)
     z2 = _sat_round(acc2, p.g2, counters, index_e + 2)  # z2 + T (z3 − β2 e + b τ)
-    z3 = _sat_round(q_mac(s.z3 << p.g3, p.nb3, e), p.g3, counters, index_e + 3)  # z3 − T β3 e
+    z3 = _sat_round(q_mac(s.z3 << p.g3, nb3, e), p.g3, counters, index_e + 3)  # z3 − T β3 e
     return LesoStateQ(z1=z1, z2=z2, z3=z3)

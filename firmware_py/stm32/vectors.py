@@ -201,7 +201,7 @@ def inputs_of(row: Sequence[int]) -> tuple[MeasurementQ, ReferenceQ]:
     mv = row[i : i + len(_MEAS)]
     i += len(_MEAS)
     rv = row[i : i + len(_REF)]
-    meas = MeasurementQ(t_us, *mv)
+    meas = MeasurementQ(t_us, mv[0], mv[1], mv[2], mv[3], mv[4], mv[5], mv[6])
     ref = ReferenceQ(t_us, *rv)
     return meas, ref
 
@@ -246,6 +246,13 @@ def _record(cls: type[Any], d: Any, where: str) -> Any:
         v = d.get(n)
         if type(v) is bool:
             values[n] = v
+        elif isinstance(v, list):  # a table (the LESO's gap constants)
+            for i, item in enumerate(v):
+                if type(item) is not int:
+                    raise VectorFormatError(
+                        f"{where}.{n}[{i}] = {item!r} is not allowed: expected an integer"
+                    )
+            values[n] = tuple(v)
         else:
             values[n] = _int(d, n, where)
     return cls(**values)

@@ -81,10 +81,14 @@ def _c_step(
 
 
 def _c_observe(
-    lib: ctypes.CDLL, law: c_law.LawParams, s: ControlStateQ, tau: tuple[int, int, int]
+    lib: ctypes.CDLL,
+    law: c_law.LawParams,
+    s: ControlStateQ,
+    tau: tuple[int, int, int],
+    gaps: tuple[int, int, int],
 ) -> ControlStateQ:
     st = c_law.state_c(s)
-    lib.tasr_observer_step(ctypes.byref(law), ctypes.byref(st), *tau)
+    lib.tasr_observer_step(ctypes.byref(law), ctypes.byref(st), *tau, (ctypes.c_int32 * 3)(*gaps))
     return c_law.state_from_c(st)
 
 
@@ -115,7 +119,10 @@ def test_random_steps_are_bit_exact(clib: ctypes.CDLL, name: str, spread: str) -
             bad.append(("control", case))
             continue
         tau = tuple(_ints(rng, 3, spread))
-        if _c_observe(clib, law, want[0], tau) != observer_step_q(p, want[0], tau):  # type: ignore[arg-type]
+        # missed ticks before the sample: none, within the gain table, beyond it
+        gaps = tuple(int(g) for g in rng.choice([0, 0, 1, 2, 5, 31, 32, 33, 1000], size=3))
+        got_s = _c_observe(clib, law, want[0], tau, gaps)  # type: ignore[arg-type]
+        if got_s != observer_step_q(p, want[0], tau, gaps):  # type: ignore[arg-type]
             bad.append(("observer", case))
     assert bad[:5] == []
 

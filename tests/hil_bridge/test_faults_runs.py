@@ -114,3 +114,22 @@ def test_the_recording_follows_a_fresh_firmware_and_a_fresh_jetson(tmp_path: Pat
     assert any(f[6] == STM32_COMPONENT_ID for f in late)  # the fresh Jetson hears the STM32
     summary = summarize(tmp_path / "run.mcap")
     assert summary["topics"]["/tick"]["count"] == 150
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sensor", ["fix", "imu.yaw", "depth"])
+def test_half_the_samples_lost_for_a_second_leaves_a_noisy_sensor_tracking(sensor: str) -> None:
+    """The catalogue's intermittent entries with the sensors' noise on: the firmware stays
+    TRACKING (the observer's gap gains; with Gao's gains alone the fix's runs of missed
+    samples made the surge observer diverge and the firmware DEGRADED, 6.7 m off)."""
+    noise = ["sensors.position_noise_m=0.002", "sensors.yaw_noise_rad=0.002",
+             "sensors.depth_noise_m=0.002"]  # fmt: skip
+    res = lockstep.run(
+        scn("duration_s=14", *noise, faults=(f"{sensor}:intermittent@10+1,probability=0.5",))
+    )
+    states = {r.state for r in res.rig.reports[1:]}
+    assert states == {State.TRACKING}
+    s = res.run.series
+    late = s.col("t_s") >= 10.0
+    worst = max(float(np.max(np.abs(s.col(c)[late]))) for c in ("x_e", "y_e", "z_e"))
+    assert worst < 0.25  # [m] (0.07-0.09 measured for the fix; 6.7 m before)

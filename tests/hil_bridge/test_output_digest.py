@@ -27,7 +27,10 @@ the allocation section: every tracking number moves. The recording files, the
 recording-off run, the short runs and the in-process runs are pinned too, so that the
 faster hot path is checked byte for byte against them. Since then the summary and the
 recording carry one more configuration key, ``realtime.qemu_input_us`` (its line alone
-differs in the summary; the time series, tlog and candump logs are unchanged).
+differs in the summary; the time series, tlog and candump logs are unchanged). Then the
+observer's gap gains (the first sample after missed ticks corrected with gains placed for
+the gap): of the pinned runs only the short faulted one has a missed fix (the UART bit
+errors), and its files change; its RMS errors agree to 0.1 mm.
 """
 
 from __future__ import annotations
@@ -95,11 +98,11 @@ CASES: dict[str, tuple[str, tuple[str, ...], dict[str, str]]] = {
         "spiral",
         (*SHORT, *FAULTS),
         {
-            "summary.json": "e663d4b8b67c56d7978e3d3f38f1113c9cc0de65b0543603228ef9605fac223f",
-            "timeseries.npz": "a8990b0c15dda09f9d452c7cd4c7d3f16b85baea55dec5a49be48b6a5955e17d",
-            "run.mcap": "08855d804d5e40ff849eac2dc1483a8bd7d503300b438dcf2528e77de8f681a4",
-            "run.tlog": "4a8fff4912fcbea2924051f9031744db0ea08778b47bc1006ffb8132475d1d90",
-            "run.log": "1a29976fd6dcacca7ccd9cd522a9b0893dc2b3ccf709dfcf41c33520d43b6b99",
+            "summary.json": "3bdcfb7cf325bd050cb3ff827316385b411cf353341a1435c499aafaba0f81e8",
+            "timeseries.npz": "cd1a513a377cb82ed1d794a057a32f5bacc674d8de3c948ed54ea60d10135644",
+            "run.mcap": "1ec06dd57514bded24631bd243b78468607e127df8ef8694e2c70d79e4ee6205",
+            "run.tlog": "5606c13d056e1d1446cfeeed3f87fe32fd052da877f24f35d1bf41727d8e9493",
+            "run.log": "3d4344e75d0fdf1a6c63406995278d5736aeea8e4a45490170f5c7d0b172559f",
         },
     ),
     "inprocess-spiral": (

@@ -189,6 +189,7 @@ typedef struct {
     int64_t age_us[TASR_N_INPUTS];
     int32_t has_measurement;
     double meas[7]; /* x, y, z [m], yaw [rad], u [m/s], r [rad/s], w [m/s] (t_us: the tick's) */
+    int32_t gaps[3]; /* [ticks] surge, yaw, heave: missed ticks before this sample */
     int32_t has_reference;
     tasr_reference_t reference; /* the reference the law was given */
     int32_t has_result;
@@ -292,6 +293,8 @@ typedef struct {
     double hold[2]; /* DEGRADED: z [m], theta [rad] held */
     tasr_pending_t pending[TASR_N_AGED];
     int32_t accepted[TASR_N_AGED];
+    /* [ticks] surge, yaw, heave: the run of ticks fed the observer's prediction */
+    int32_t missed[3];
     int32_t has_meas_xy;
     double meas_xy[2];
     /* the detections since the last tick ended (app._tick_detections) */

@@ -74,6 +74,7 @@ typedef struct {
     int32_t u;    /* [m/s] Q5.26 true velocities: BSC baseline only */
     int32_t r;    /* [rad/s] Q5.26 */
     int32_t w;    /* [m/s] Q5.26 */
+    int32_t gaps[3]; /* [ticks] surge, yaw, heave: missed ticks before this sample */
 } tasr_meas_q_t;
 
 /* One reference sample (control_q.ReferenceQ). */
@@ -151,9 +152,10 @@ void tasr_control_step(const tasr_law_params_t *p, tasr_control_state_t *s,
 
 /* Eq. 44 for the three channels with this tick's measurements and the applied tau
  * (tau_u, tau_w in Q8.23, tau_r in Q3.28: the saturated command, or the achieved tau
- * after allocation). The baseline BSC has no observer. */
+ * after allocation); gaps: the ticks each channel (surge, yaw, heave) missed before this
+ * sample (tasr_meas_q_t.gaps). The baseline BSC has no observer. */
 void tasr_observer_step(const tasr_law_params_t *p, tasr_control_state_t *s, int32_t tau_u,
-                        int32_t tau_w, int32_t tau_r);
+                        int32_t tau_w, int32_t tau_r, const int32_t gaps[3]);
 
 /* One whole tick with ideal actuators: control step, then the LESO with the saturated tau. */
 void tasr_law_tick(const tasr_law_params_t *p, tasr_control_state_t *s, const tasr_meas_q_t *m,

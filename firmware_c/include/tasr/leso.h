@@ -9,12 +9,17 @@
  *     z3 <- round((z3 2^G3 + [-T b3] e) / 2^G3)
  *
  * each bracketed constant stored with the fraction bits that put its product in the
- * accumulator's Q(f_out + G) (binding.params_q chooses G and the constants).
+ * accumulator's Q(f_out + G) (binding.params_q chooses G and the constants). The first
+ * sample after n missed ticks is corrected with gap_nb's constants for n in place of
+ * -T beta1, -T beta2, -T beta3 (reference.leso.gap_gains).
  */
 #ifndef TASR_LESO_H
 #define TASR_LESO_H
 
 #include <stdint.h>
+
+/* [ticks] the longest run of missed samples with gains of its own (reference.leso.GAP_MAX) */
+#define TASR_LESO_GAP_MAX 32
 
 /* Integer constants of one channel (leso_q.LesoParamsQ). */
 typedef struct {
@@ -32,6 +37,8 @@ typedef struct {
     int32_t g3;        /* guard bits of the z3 accumulator */
     int32_t nb3;       /* -T beta3 [1/s^2] for e */
     int32_t sat_index; /* first of the channel's 4 counters (e, z1, z2, z3) */
+    /* -K1, -K2, -K3 (formats of nb1, nb2, nb3) of gaps 1..TASR_LESO_GAP_MAX, gap n at 3(n-1) */
+    int32_t gap_nb[3 * TASR_LESO_GAP_MAX];
 } tasr_leso_params_t;
 
 /* Observer state: z1 (format of y), z2 [Q5.26], z3 [Q10.21]. */
@@ -48,9 +55,10 @@ void tasr_leso_init(tasr_leso_state_t *s, int32_t y);
 int32_t tasr_leso_innovation(const tasr_leso_params_t *p, int32_t z1, int32_t y,
                              uint32_t *counter);
 
-/* One forward-Euler step of Eq. 44 with measurement y and applied input tau.
+/* One forward-Euler step of Eq. 44 with measurement y and applied input tau; gap: the
+ * ticks missed before this sample (> 0: gap_nb's constants of min(gap, GAP_MAX)).
  * Counters sat[p->sat_index + 0..3]: innovation, z1, z2, z3. */
 void tasr_leso_step(const tasr_leso_params_t *p, tasr_leso_state_t *s, int32_t y, int32_t tau,
-                    uint32_t *sat);
+                    int32_t gap, uint32_t *sat);
 
 #endif /* TASR_LESO_H */
