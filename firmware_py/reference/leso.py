@@ -28,51 +28,28 @@ TWO_PI = 2.0 * math.pi  # [rad]
 # a longer run takes the last entry
 GAP_MAX = 32
 
-Matrix3 = list[list[Fraction]]
-
-
-def _euler_power(m: int, T: Fraction) -> Matrix3:
-    """A^m of the LESO's forward-Euler transition A = [[1, T, 0], [0, 1, T], [0, 0, 1]]."""
-    one, zero = Fraction(1), Fraction(0)
-    return [[one, m * T, Fraction(m * (m - 1), 2) * T * T], [zero, one, m * T], [zero, zero, one]]
-
-
-def _det3(m: Matrix3) -> Fraction:
-    return (
-        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
-        - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
-        + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
-    )
-
-
 def gap_gains(omega0: Fraction, T: Fraction, n: int) -> tuple[Fraction, Fraction, Fraction]:
     """The correction gains (K1, K2, K3) of the first sample after ``n`` missed ticks.
 
     Exact (rational). Over the cycle of n open-loop steps and one corrected step the
-    observer error moves by Φ − K C_n, with Φ = A^(n+1) and C_n = C A^n (C = [1, 0, 0]);
-    Ackermann's formula places its three eigenvalues at (1 − ω0 T)^(n+1), the decay of
-    n + 1 sampled ticks. n = 0 gives Gao's gains T (β1, β2, β3) = T (3ω0, 3ω0², ω0³).
-    The step is then z ← A z − K e + T b τ (Eq. 44 with T βi replaced by Ki).
+    observer error moves by Φ − K C_n, with Φ = A^(n+1), A = [[1, T, 0], [0, 1, T],
+    [0, 0, 1]] the forward-Euler transition and C_n = C A^n = [1, p, q] (C = [1, 0, 0]).
+    With w = z − 1, a = (n+1) T, b = (n+1) n T²/2, p = n T, q = n (n−1) T²/2, its
+    characteristic polynomial is w³ + (K1 + p K2 + q K3) w² + (a K2 + (b + p a) K3) w
+    + a² K3; matching (w + d)³, d = 1 − (1 − ω0 T)^(n+1), places the three eigenvalues at
+    (1 − ω0 T)^(n+1), the decay of n + 1 sampled ticks. n = 0 gives Gao's gains
+    T (β1, β2, β3) = T (3ω0, 3ω0², ω0³). The step is then z ← A z − K e + T b τ (Eq. 44
+    with T βi replaced by Ki).
     """
     if n < 0:
         raise ValueError(f"gap_gains: n = {n}, a count of missed ticks (>= 0)")
-    mu = (1 - omega0 * T) ** (n + 1)
-    phi = _euler_power(n + 1, T)
-    # the observability matrix's rows C_n Φ^j = the first row of A^(n + j (n + 1))
-    rows = [_euler_power(n + j * (n + 1), T)[0] for j in range(3)]
-    d = _det3(rows)
-    e3 = (Fraction(0), Fraction(0), Fraction(1))
-    # v = O⁻¹ e3 by Cramer's rule
-    v = [
-        _det3([[e3[i] if j == c else rows[i][j] for j in range(3)] for i in range(3)]) / d
-        for c in range(3)
-    ]
-    # K = (Φ − μ I)³ v: the characteristic polynomial (z − μ)³ evaluated at Φ
-    pm = [[phi[i][j] - (mu if i == j else Fraction(0)) for j in range(3)] for i in range(3)]
-    zero = Fraction(0)
-    p2 = [[sum((pm[i][k] * pm[k][j] for k in range(3)), zero) for j in range(3)] for i in range(3)]
-    p3 = [[sum((p2[i][k] * pm[k][j] for k in range(3)), zero) for j in range(3)] for i in range(3)]
-    k1, k2, k3 = (sum((p3[i][k] * v[k] for k in range(3)), zero) for i in range(3))
+    m = n + 1
+    d = 1 - (1 - omega0 * T) ** m
+    a, b = m * T, Fraction(m * n, 2) * T * T
+    p, q = n * T, Fraction(n * (n - 1), 2) * T * T
+    k3 = d**3 / (a * a)
+    k2 = (3 * d * d - (b + p * a) * k3) / a
+    k1 = 3 * d - p * k2 - q * k3
     return k1, k2, k3
 
 

@@ -340,6 +340,10 @@ class FirmwareApp:
     ) -> None:
         self.clock, self.uart, self.can, self.pwm = hal.clock, hal.uart, hal.can, hal.pwm
         self.control_factory = control_factory
+        # one law built at power-up and dropped: its constants (flash in the C firmware,
+        # the LESO's gap tables among them) are computed here, not in the tick that
+        # enters TRACKING
+        control_factory()
         self.config = config if config is not None else AppConfig()
         self.limits = self.config.health
         # signing time: the RTC (backup domain, it survives a reset), never behind the
