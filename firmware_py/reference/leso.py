@@ -28,6 +28,7 @@ TWO_PI = 2.0 * math.pi  # [rad]
 # a longer run takes the last entry
 GAP_MAX = 32
 
+
 def gap_gains(omega0: Fraction, T: Fraction, n: int) -> tuple[Fraction, Fraction, Fraction]:
     """The correction gains (K1, K2, K3) of the first sample after ``n`` missed ticks.
 
