@@ -177,7 +177,7 @@ _YAW = _Sensor(
     {
         "off": _detected("DEGRADED", "stale", "yaw"),
         "stuck": _compromising("DEGRADED", "stuck", "yaw"),
-        "noise": _detected("DEGRADED", "innovation", "yaw"),
+        "noise": _detected("DEGRADED", ("innovation", "rate"), "yaw"),
         "bias": _undetected("a constant 0.05 rad heading error: the path is rotated"),
         "drift": _undetected("a heading error growing at 0.05 rad/s"),
         "jump": _compromising("DEGRADED", ("rate", "innovation"), "yaw"),
@@ -195,7 +195,7 @@ _DEPTH = _Sensor(
     {
         "off": _detected("DEGRADED", "stale", "depth"),
         "stuck": _compromising("DEGRADED", "stuck", "depth"),
-        "noise": _detected("DEGRADED", "innovation", "depth"),
+        "noise": _detected("DEGRADED", ("innovation", "rate"), "depth"),
         "bias": _undetected("a constant 5 cm depth error (inside the cross-check's 0.3 m)"),
         "drift": _undetected("a depth error growing at 2 cm/s"),
         "jump": _compromising("DEGRADED", ("rate", "innovation"), "depth"),
