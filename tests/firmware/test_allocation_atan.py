@@ -6,7 +6,6 @@ import itertools
 import math
 
 import numpy as np
-import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -54,7 +53,8 @@ def test_agrees_with_cmsis_dsp_arm_atan2_q31() -> None:
     # CMSIS-DSP's arm_atan2_q31(y, x) (Q2.29 radians, 3.1 LSB = 5.8e-9 rad from atan here)
     # is the kernel a C build could call instead: on tan γ ∈ [0, 1) both agree to the sum
     # of their error bounds.
-    cmsisdsp = pytest.importorskip("cmsisdsp")
+    import cmsisdsp  # a development dependency (pyproject's dev extra): imported, not skipped
+
     one = np.int32(INT32_MAX)
     for x in np.linspace(0, INT32_MAX, 4001).astype(np.int64).tolist():
         ref = int(cmsisdsp.arm_atan2_q31(np.int32(x), one)[1]) * 4  # Q2.29 → Q0.31

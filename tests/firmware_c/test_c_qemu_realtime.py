@@ -67,8 +67,8 @@ def runs(qemu_binary: str) -> Iterator[dict[str, Any]]:
         pytest.skip(
             "real-time QEMU criteria skipped: the machine was busy (world missed periods "
             f"{busy}; the image's stale input ticks {stale or 'none'}, load average "
-            f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs; issue 13 removes it with a "
-            "faster input path for the image)"
+            f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs: the machine's load, not an "
+            "issue — QEMU's USART takes a byte per turn of its main loop)"
         )
     yield {"qemu": q, "fixed": f}
 

@@ -38,9 +38,9 @@ from hil_bridge.recording.foxglove_schemas import (
 )
 from tests.hil_bridge.recording_checks import assert_valid
 
-with warnings.catch_warnings():
+with warnings.catch_warnings():  # a development dependency (foxglove-sdk): imported, not skipped
     warnings.simplefilter("ignore", DeprecationWarning)
-    fox = pytest.importorskip("foxglove.messages")
+    import foxglove.messages as fox
 
 OURS = {s["title"]: s for s in (FRAME_TRANSFORM_SCHEMA, SCENE_UPDATE_SCHEMA, LOG_SCHEMA)}
 

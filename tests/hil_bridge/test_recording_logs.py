@@ -6,13 +6,9 @@ import struct
 from pathlib import Path
 
 import can
-import pytest
 
-logformats = pytest.importorskip(
-    "protocols.logformats", reason="protocols.logformats (tlog/candump codecs) is not available"
-)
-
-from hil_bridge.recording import CandumpWriter, TlogWriter  # noqa: E402
+from hil_bridge.recording import CandumpWriter, TlogWriter
+from protocols import logformats
 
 
 def heartbeat_frames(n: int) -> list[bytes]:
