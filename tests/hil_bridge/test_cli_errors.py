@@ -100,7 +100,9 @@ def test_out_on_a_read_only_directory_is_refused_before_the_run(
     try:
         if writable(ro):
             # the user, not an issue: root ignores the mode bits (issue 8 made the check)
-            pytest.skip("this user writes into a mode-555 directory anyway (root)")
+            pytest.skip(
+                "this user writes into a mode-555 directory anyway (root): the user, not an issue"
+            )
         argv = ["run", "spiral", *SHORT, "--set", "output.mcap=false", "--out", str(ro)]
         assert cli.main(argv) == 2
         line = one_line(capsys.readouterr().err)
