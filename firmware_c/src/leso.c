@@ -33,8 +33,9 @@ void tasr_leso_step(const tasr_leso_params_t *p, tasr_leso_state_t *s, int32_t y
     int32_t nb1 = p->nb1;
     int32_t nb2 = p->nb2;
     int32_t nb3 = p->nb3;
-    if (gap > 0) {
-        const int32_t *k = &p->gap_nb[3 * ((gap < TASR_LESO_GAP_MAX ? gap : TASR_LESO_GAP_MAX) - 1)];
+    if (gap > 0) { /* a gap past the table takes its last entry */
+        int32_t n = gap < TASR_LESO_GAP_MAX ? gap : TASR_LESO_GAP_MAX;
+        const int32_t *k = &p->gap_nb[3 * (n - 1)];
         nb1 = k[0];
         nb2 = k[1];
         nb3 = k[2];

@@ -21,12 +21,10 @@ from dataclasses import dataclass
 from fractions import Fraction
 
 from firmware_py.reference.params import LesoChannel
+from firmware_py.stm32.qformats import LESO_GAP_MAX
 
 TWO_PI = 2.0 * math.pi  # [rad]
-# [ticks] the longest run of missed samples with gains of its own (0.64 s: longer than the
-# 0.5 s after which the fix, the input missed longest, is lost and no longer fed back);
-# a longer run takes the last entry
-GAP_MAX = 32
+GAP_MAX = LESO_GAP_MAX  # [ticks] the longest run of missed samples with gains of its own
 
 
 def gap_gains(omega0: Fraction, T: Fraction, n: int) -> tuple[Fraction, Fraction, Fraction]:

@@ -21,6 +21,7 @@ the float golden model.
 
 from __future__ import annotations
 
+import functools
 import math
 import struct
 from dataclasses import dataclass
@@ -184,7 +185,8 @@ def _leso(
         True,
     )
     l3 = b.lin(f"Eq. 44 {name} z3", DOT_FRAC, [("-T b3", -T * beta3, INNOV_FRAC)], True)
-    gap_nb = _gap_constants(name, ch, (l1, y_frac), (l2, VEL_FRAC), (l3, DOT_FRAC))
+    # each accumulator with its output format and the index of its −Tβ constant
+    gap_nb = _gap_constants(name, ch, (l1, y_frac, 1), (l2, VEL_FRAC, 1), (l3, DOT_FRAC, 0))
     return LesoParamsQ(
         y_frac=y_frac,
         tau_frac=tau_frac,
@@ -204,13 +206,14 @@ def _leso(
     )
 
 
-def _gap_constants(name: str, ch: LesoChannel, *accumulators: tuple[Lin, int]) -> tuple[int, ...]:
+def _gap_constants(
+    name: str, ch: LesoChannel, *accumulators: tuple[Lin, int, int]
+) -> tuple[int, ...]:
     """−K1, −K2, −K3 of gaps 1..GAP_MAX in the formats of nb1, nb2, nb3 (the guards the
     regular constants chose), each checked as they are: an int32, no int64 overflow."""
     out: list[int] = []
     for n, gains in enumerate(gap_gains_exact(ch.omega0, ch.T), 1):
-        for i, (k, (lin, out_frac)) in enumerate(zip(gains, accumulators, strict=True)):
-            nb_index = 1 if i < 2 else 0  # nb1, nb2 follow T in their Lin; nb3 is alone
+        for i, (k, (lin, out_frac, nb_index)) in enumerate(zip(gains, accumulators, strict=True)):
             frac = out_frac + lin.g - INNOV_FRAC
             raw = round_q(-k, frac)
             others = sum(abs(c) for j, c in enumerate(lin.c) if j != nb_index)
@@ -356,7 +359,14 @@ def params_q(p: ControllerParams | None = None) -> LawParamsQ:
     represented (e.g. a TD h0 ≥ 1 s, or a gain so large that an accumulator would lose its
     guard bits).
     """
-    return _build(p if p is not None else ControllerParams())[0]
+    return _params_q(p if p is not None else ControllerParams())
+
+
+@functools.lru_cache(maxsize=16)
+def _params_q(p: ControllerParams) -> LawParamsQ:
+    # built once per tuning (frozen parameters, immutable constants): every law of a run,
+    # and of a campaign worker's runs, shares them, as the C firmware's flash constants
+    return _build(p)[0]
 
 
 def constants_table(p: ControllerParams | None = None) -> list[ConstantEntry]:

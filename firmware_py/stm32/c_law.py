@@ -66,8 +66,7 @@ from firmware_py.stm32.control_q import (
 )
 from firmware_py.stm32.leso_q import LesoStateQ
 from firmware_py.stm32.pwm import PwmMode, PwmParams, pwm_frame
-from firmware_py.stm32.qformats import LESO_GAP_MAX as GAP_MAX
-from firmware_py.stm32.qformats import N_SAT
+from firmware_py.stm32.qformats import LESO_GAP_MAX, N_SAT
 from firmware_py.stm32.td_q import TdStateQ
 from firmware_py.stm32.vectors import HEADER, N_INPUT, GoldenVectors, Mismatch, inputs_of
 from firmware_py.tick import TickResult
@@ -202,7 +201,7 @@ class LesoParams(ctypes.Structure):
             "y_frac", "tau_frac", "modular", "wrap", "g1", "t1", "nb1", "g2", "t2", "nb2", "tb",
             "g3", "nb3", "sat_index",
         ),
-        ("gap_nb", i32 * (3 * GAP_MAX)),
+        ("gap_nb", i32 * (3 * LESO_GAP_MAX)),
     ]  # fmt: skip
 
 

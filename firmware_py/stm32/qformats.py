@@ -47,8 +47,10 @@ MID_ANGLE_FRAC = ANGLE_FRAC + 1  # Q8.23 [rad]: 2θ̄ read as θ̄ (mid-step yaw
 HALF_ANGLE_FRAC = ANGLE_FRAC + 1  # θ_e in Q9.22 read with 23 fraction bits is θ_e / 2
 
 ONE_Q30 = 1 << ONE_MINUS_FRAC  # 1.0 in Q1.30
-# [ticks] the longest run of missed samples whose LESO correction has constants of its own
-# (firmware_py.reference.leso.GAP_MAX, C TASR_LESO_GAP_MAX)
+# [ticks] the longest run of missed samples whose LESO correction has gains of its own
+# (reference.leso.gap_gains; C TASR_LESO_GAP_MAX): 0.64 s, longer than the 0.5 s after which
+# the fix, the input missed longest, is lost and no longer fed back; a longer run takes the
+# last entry
 LESO_GAP_MAX = 32
 
 # Sign and magnitude limits of the accumulators (C: int64_t, checked when constants are built).

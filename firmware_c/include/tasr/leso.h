@@ -18,7 +18,7 @@
 
 #include <stdint.h>
 
-/* [ticks] the longest run of missed samples with gains of its own (reference.leso.GAP_MAX) */
+/* [ticks] the longest run of missed samples with gains of its own (qformats.LESO_GAP_MAX) */
 #define TASR_LESO_GAP_MAX 32
 
 /* Integer constants of one channel (leso_q.LesoParamsQ). */
