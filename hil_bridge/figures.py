@@ -34,6 +34,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
+from hil_bridge.metrics import central_difference
 from hil_bridge.timeseries import FloatArray
 
 Series = Mapping[str, FloatArray]
@@ -355,7 +356,7 @@ def td(
     panels = []
     for name, unit in (("u_d", "m/s²"), ("r_d", "rad/s²")):
         lines = [
-            Line(np.gradient(s[name], dt_s), reference, TRUTH, lw=1.2),
+            Line(central_difference(s[name], dt_s), reference, TRUTH, lw=1.2),
             Line(s[f"{name}_dot"], used, "C0", ls="--"),
         ]
         panels.append(Panel(lines, f"d{name}/dt [{unit}]"))

@@ -38,6 +38,13 @@ def saturation(series: dict[str, FloatArray], bounds: dict[str, float]) -> dict[
     return out
 
 
+def central_difference(values: FloatArray, dt_s: float) -> FloatArray:
+    """``numpy.gradient`` of samples ``dt_s`` apart; NaN for a one-tick run (no derivative)."""
+    if values.size < 2:
+        return np.full(values.shape, np.nan)
+    return np.gradient(values, dt_s)
+
+
 def td_tracking_rms(
     series: dict[str, FloatArray], t_from_s: float, dt_s: float
 ) -> dict[str, float]:
@@ -49,7 +56,7 @@ def td_tracking_rms(
     mask = series["t_s"] >= t_from_s - 1e-9
     out = {}
     for name in ("u_d", "r_d"):
-        true_dot = np.gradient(series[name], dt_s)
+        true_dot = central_difference(series[name], dt_s)
         out[name] = rms((series[f"{name}_dot"] - true_dot)[mask])
     return out
 

@@ -390,3 +390,13 @@ def test_ctrl_c_inside_exec_keeps_the_exit_status(
         capture_output=True,
     )
     assert proc.returncode == 130, proc.stderr
+
+
+@pytest.mark.parametrize("mode", ["lockstep", "inprocess"])
+def test_the_shortest_run_allowed_ends_with_its_outputs(mode: str, tmp_path: Path) -> None:
+    """duration_s at its minimum, one tick: no derivative for the TD metrics and figures
+    (NaN, null in the summary), and no internal error."""
+    argv = ["run", "spiral", "--set", "duration_s=0.02", "--set", f"mode={mode}", "--quiet"]
+    assert cli.main([*argv, "--out", str(tmp_path)]) == 0
+    summary = (tmp_path / "summary.json").read_text(encoding="utf-8")
+    assert '"td_rms_settled": {' in summary and (tmp_path / "fig_td.png").exists()
