@@ -39,7 +39,11 @@ L = P.lever_arm_m
 LSB = 2.0**-FORCE_FRAC_BITS  # [N] internal force LSB
 LSB_OUT = 2.0**-FF  # [N] τu, τw output LSB
 LSB_R = 2.0**-MF  # [N·m] τr output LSB
-SURGE_KEPT_MAX_LSB = 256  # [LSB of τu] a surge the fixed law keeps at a capacity boundary
+# [N] a surge the fixed law may keep where the float model gives it up, at the heave
+# capacity: tilting the four jets (at Fm) by Δγ gives 4 Fm Δγ of surge for 2 Fm Δγ² of
+# heave, so a feasibility test that differs by δ of heave has room for sqrt(8 Fm δ) of
+# surge; δ = 8 LSB, the inputs' and parameters' rounding (as in _tolerance)
+SURGE_KEPT_MAX_N = math.sqrt(8 * FM * 8 * LSB)
 
 # Derived bound of |B(γ̂)F̂ - τ_achieved| (docs/actuators.md, "fixed-point error"):
 # F = round(|h| sqrt(1 + r²)): 1/2 LSB + hc (2^-31 + 2^-33) from the Q1.30 root;
@@ -162,13 +166,15 @@ def test_fixed_agrees_with_the_float_golden_model(tu: float, tw: float, tr: floa
     near += [(q_in[0], q_in[1], q_in[2] + k * LSB_R) for k in (-8, -4, -2, -1, 1, 2, 4, 8)]
     if any(_matches(a, *x) for x in near):
         return
-    # At the heave capacity with a surge demand of a few hundred LSB the fixed law may keep
-    # it where the float model gives it up: its feasibility test sees the nozzle angles to
-    # their LSB (τu = 1e-5 N, τw = 2 N, τr = 0.4375 N·m: 84 LSB kept). Heave and yaw agree.
+    # At the heave capacity with a small surge demand the fixed law may keep it where the
+    # float model gives it up: its feasibility test sees the nozzle angles to their LSB
+    # (τu = 1e-5 N, τw = 2 N, τr = 0.4375 N·m: 84 LSB kept; τu = 6.1e-5 N, τw = 1 N,
+    # τr = 0.46875 N·m: 512 LSB kept, 6.1e-5 N). Heave and yaw agree.
     f = allocate(*q_in)
     _, fixed_w, fixed_r = _achieved(a)
     tol = _tolerance(f.achieved.tau_u, f.achieved.tau_r)
-    assert f.sat_surge and not a.sat_surge and abs(a.tau_u_q) <= SURGE_KEPT_MAX_LSB, (q_in, a)
+    kept = abs(from_q(a.tau_u_q, FF))
+    assert f.sat_surge and not a.sat_surge and kept <= SURGE_KEPT_MAX_N, (q_in, a)
     assert abs(fixed_w - f.achieved.tau_w) <= tol and abs(fixed_r - f.achieved.tau_r) <= tol
 
 
