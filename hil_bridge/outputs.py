@@ -221,4 +221,10 @@ def _realtime_lines(rt: dict[str, Any]) -> list[str]:
             f"{j['lateness_p99_us']}/{j['lateness_max_us']} µs, missed {j['missed_periods']}; "
             f"compute p50/p99 {c['p50']:.0f}/{c['p99']:.0f} µs"
         )
+    host = rt.get("host")
+    if host is not None:
+        lines.append(
+            f"  host: the run's processes {host['own_cpus']:.2f} CPUs, other work "
+            f"{host['other_cpus']:.2f} CPUs of {host['cpus']} (a busy host delays the ticks)"
+        )
     return lines

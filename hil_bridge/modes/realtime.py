@@ -49,7 +49,7 @@ import numpy as np
 
 from firmware_py.signals import CONTROL_PERIOD_US
 from firmware_py.stm32.app import State
-from hil_bridge import assembly
+from hil_bridge import assembly, hostload
 from hil_bridge.config import Config
 from hil_bridge.faults.records import Detection, FaultRecord, fault_records
 from hil_bridge.pacer import DEFAULT_SPIN_US
@@ -165,6 +165,7 @@ def with_session_start(cfg: Config, rtc: int) -> Config:
 def _run_processes(
     cfg: Config, plan: LinkPlan, n_ticks: int, progress: ProgressFn | None, spin_us: int
 ) -> Collected:
+    before = hostload.snapshot()
     sup = Supervisor(mp.get_context("spawn"))
     hub: SocketcandHub | None = None
     hub_clock = WallClock()
@@ -212,6 +213,8 @@ def _run_processes(
         sup.close_all()
         frames = hub.drain_log() if hub is not None else []
         hub_stats = asdict(hub.stats()) if hub is not None else None
+    # after the processes are reaped: their CPU time (QEMU's too) is the run's own
+    load = hostload.between(before, hostload.snapshot())
     return Collected(
         reports[WORLD],
         reports.get(FIRMWARE),
@@ -221,6 +224,7 @@ def _run_processes(
         can_budget_bits(cfg.link.can.bitrate),
         measured.get("tick_p95_us"),
         rtc,
+        load.as_dict() if load is not None else None,
     )
 
 

@@ -46,6 +46,7 @@ class Collected:
     can_budget_bits: int  # [bit] per 0.02 s tick at the scenario's bit rate
     world_tick_p95_us: int | None  # [µs] the world's tick p95 over its ticks 10..109
     session_rtc: int = 0  # [10 µs since 2015] what the nodes' clocks read at the common start
+    host: dict[str, Any] | None = None  # hostload.HostLoad.as_dict over the run, else None
 
     def final_phase_us(self, initial_us: int) -> int:
         """The firmware's phase after the run's last change [µs]."""
@@ -202,6 +203,8 @@ def timing_section(
             else None
         ),
         "wall_s": c.wall_s,
+        # the CPUs' worth of the host's other work beside the run's processes
+        "host": c.host,
     }
     return timing, facts
 
