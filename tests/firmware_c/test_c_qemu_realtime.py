@@ -6,6 +6,10 @@ python-can's ``slcan`` interface) against the same run with ``firmware = "fixed"
 image tracks, its settled errors are within 2× of the fixed firmware's, its ticks are
 paced by its own SysTick on real time. The configuration refuses ``qemu`` outside the
 real-time mode, and a machine without QEMU gets one line naming the package.
+
+The two runs take the suite's lock exclusively (tests/conftest.py): the other worker's
+tests wait, so the criteria are measured on the machine the suite leaves free, and they
+skip, with the figures, when the host's other work was not small (see :data:`OTHER_CPUS`).
 """
 
 from __future__ import annotations
@@ -13,7 +17,8 @@ from __future__ import annotations
 import math
 import os
 import subprocess
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from contextlib import AbstractContextManager
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +36,12 @@ SETTLE_S = 5.0  # [s] the settled window's start
 TICKS = 750
 RMS_RATIO = 2.0  # the image's settled RMS against the fixed firmware's, at most
 RMS_FLOOR = {"x": 0.005, "y": 0.005, "z": 0.001, "theta": 0.005}  # [m, rad] below: noise
+# [CPUs] the host's other work beside a run (summary realtime.timing.host), at most: an idle
+# machine measured 0.06, one CPU-bound process beside the run 1.03; on two CPUs QEMU, the
+# world and the relays need most of one each at their tick's start
+OTHER_CPUS = 0.25
+# the two runs go to one worker (pytest --dist loadgroup), which runs them once
+pytestmark = pytest.mark.xdist_group("qemu-realtime")
 
 
 def _scn(firmware: str) -> config.Config:
@@ -46,29 +57,36 @@ def _scn(firmware: str) -> config.Config:
 
 
 @pytest.fixture(scope="module")
-def runs(qemu_binary: str) -> Iterator[dict[str, Any]]:
-    """The image's run and the fixed firmware's, one after the other (never together).
+def runs(
+    qemu_binary: str, suite_alone: Callable[[], AbstractContextManager[None]]
+) -> Iterator[dict[str, Any]]:
+    """The image's run and the fixed firmware's, one after the other (never together), with
+    no other test of the suite running.
 
-    The criteria hold on an idle machine: when the world process itself missed periods in
-    either run, the machine was busy and the tests skip saying so (QEMU's USART takes a
-    byte per main-loop turn, so a starved host leaves the image's input behind).
+    The criteria hold on an idle machine: when the host's other work beside either run was
+    more than :data:`OTHER_CPUS`, or the world process itself missed periods, the machine
+    was busy and the tests skip saying so. A stale input tick of the image's is not a
+    reason to skip: the image bridges it (the LESO's prediction and gap gains), and the
+    criteria are its tracking and its pacing.
     """
-    q = realtime.run(_scn("qemu")).run.summary.as_dict()
-    f = realtime.run(_scn("fixed")).run.summary.as_dict()
-    busy = {
-        k: s["realtime"]["timing"]["world"]["missed_periods"]
-        for k, s in (("qemu", q), ("fixed", f))
-    }
-    # the image's inputs aged past their stale limit: QEMU's USART, a byte per turn of its
-    # main loop, fell behind a host whose other work took its cores (with the idle
-    # machine's ~44 us a byte, realtime.qemu_input_us covers a tick's input)
-    stale = {k: v["stale_ticks"] for k, v in q["timing"]["freshness"].items() if v["stale_ticks"]}
-    if any(busy.values()) or stale:
+    with suite_alone():
+        q = realtime.run(_scn("qemu")).run.summary.as_dict()
+        f = realtime.run(_scn("fixed")).run.summary.as_dict()
+    pair = (("qemu", q), ("fixed", f))
+    host = {k: s["realtime"]["timing"]["host"] for k, s in pair}
+    if any(h is None for h in host.values()):
         pytest.skip(
-            "real-time QEMU criteria skipped: the machine was busy (world missed periods "
-            f"{busy}; the image's stale input ticks {stale or 'none'}, load average "
-            f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs: the machine's load, not an "
-            "issue — QEMU's USART takes a byte per turn of its main loop)"
+            "real-time QEMU criteria skipped: the machine gives no CPU accounting "
+            "(/proc/stat), so a busy host cannot be told from a slow image"
+        )
+    other = {k: h["other_cpus"] for k, h in host.items()}
+    world_missed = {k: s["realtime"]["timing"]["world"]["missed_periods"] for k, s in pair}
+    if max(other.values()) > OTHER_CPUS or any(world_missed.values()):
+        pytest.skip(
+            "real-time QEMU criteria skipped: the machine was busy (the host's other work "
+            f"beside the runs {other} CPUs of {os.cpu_count()}, at most {OTHER_CPUS} "
+            f"allowed; the world's missed periods {world_missed}): the machine's load, "
+            "not an issue"
         )
     yield {"qemu": q, "fixed": f}
 
