@@ -2,12 +2,14 @@
 
 A 15 s real-time spiral with the image under ``qemu-system-arm -M netduinoplus2`` (USART1
 on the Jetson UART's pty, the CAN port as SLCAN on a second USART bridged to the hub by
-python-can's ``slcan`` interface) against the same run with ``firmware = "fixed"``: the
-image tracks, its settled errors are within 2× of the fixed firmware's, its ticks are
-paced by its own SysTick on real time. The configuration refuses ``qemu`` outside the
-real-time mode, and a machine without QEMU gets one line naming the package.
+python-can's ``slcan`` interface) against the same spiral with ``firmware = "fixed"`` in
+lockstep (the deterministic reference; ``benchmarks/bench_realtime.py --compare fixed``
+compares against ``fixed`` in real time): the image tracks, its settled errors are within
+2× of the fixed firmware's, its ticks are paced by its own SysTick on real time. The
+configuration refuses ``qemu`` outside the real-time mode, and a machine without QEMU gets
+one line naming the package.
 
-The two runs take the suite's lock exclusively (tests/conftest.py): the other worker's
+The image's run takes the suite's lock exclusively (tests/conftest.py): the other worker's
 tests wait, so the criteria are measured on the machine the suite leaves free, and they
 skip, with the figures, when the host's other work was not small (see :data:`OTHER_CPUS`).
 """
@@ -27,7 +29,7 @@ import pytest
 from hil_bridge import config
 from hil_bridge.cli import main
 from hil_bridge.errors import ScenarioError
-from hil_bridge.modes import realtime
+from hil_bridge.modes import lockstep, realtime
 from hil_bridge.ports import qemu
 from tests.firmware_c.test_c_stm32 import SOFT_FLOAT
 
@@ -44,10 +46,10 @@ OTHER_CPUS = 0.25
 pytestmark = pytest.mark.xdist_group("qemu-realtime")
 
 
-def _scn(firmware: str) -> config.Config:
+def _scn(firmware: str, mode: str = "realtime") -> config.Config:
     return config.load("spiral").with_overrides(
         [
-            "mode=realtime",
+            f"mode={mode}",
             f"firmware={firmware}",
             f"duration_s={DURATION_S}",
             f"settle_s={SETTLE_S}",
@@ -60,8 +62,8 @@ def _scn(firmware: str) -> config.Config:
 def runs(
     qemu_binary: str, suite_alone: Callable[[], AbstractContextManager[None]]
 ) -> Iterator[dict[str, Any]]:
-    """The image's run and the fixed firmware's, one after the other (never together), with
-    no other test of the suite running.
+    """The image's real-time run, with no other test of the suite running, and the fixed
+    firmware's lockstep run of the same spiral.
 
     The criteria hold on an idle machine: when the host's other work beside either run was
     more than :data:`OTHER_CPUS`, or the world process itself missed periods, the machine
@@ -69,22 +71,20 @@ def runs(
     reason to skip: the image bridges it (the LESO's prediction and gap gains), and the
     criteria are its tracking and its pacing.
     """
+    f = lockstep.run(_scn("fixed", "lockstep")).run.summary.as_dict()
     with suite_alone():
         q = realtime.run(_scn("qemu")).run.summary.as_dict()
-        f = realtime.run(_scn("fixed")).run.summary.as_dict()
-    pair = (("qemu", q), ("fixed", f))
-    host = {k: s["realtime"]["timing"]["host"] for k, s in pair}
-    if any(h is None for h in host.values()):
+    host = q["realtime"]["timing"]["host"]
+    if host is None:
         pytest.skip(
             "real-time QEMU criteria skipped: the machine gives no CPU accounting "
             "(/proc/stat), so a busy host cannot be told from a slow image"
         )
-    other = {k: h["other_cpus"] for k, h in host.items()}
-    world_missed = {k: s["realtime"]["timing"]["world"]["missed_periods"] for k, s in pair}
-    if max(other.values()) > OTHER_CPUS or any(world_missed.values()):
+    other, world_missed = host["other_cpus"], q["realtime"]["timing"]["world"]["missed_periods"]
+    if other > OTHER_CPUS or world_missed:
         pytest.skip(
             "real-time QEMU criteria skipped: the machine was busy (the host's other work "
-            f"beside the runs {other} CPUs of {os.cpu_count()}, at most {OTHER_CPUS} "
+            f"beside the run {other} CPUs of {os.cpu_count()}, at most {OTHER_CPUS} "
             f"allowed; the world's missed periods {world_missed}): the machine's load, "
             "not an issue"
         )
