@@ -3,7 +3,7 @@
 Each fixture skips its tests with one line saying what is missing and how to get it, so
 the suite runs everywhere and the C and QEMU paths run wherever the tools are present.
 These skips are the machine's, not an issue's: no issue removes them; `.ci/run` installs
-the tools, so CI runs every C and QEMU test (issue 13's set-up item).
+the tools, so CI runs every C and QEMU test.
 """
 
 from __future__ import annotations
