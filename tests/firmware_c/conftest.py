@@ -2,7 +2,7 @@
 
 Each fixture skips its tests with one line saying what is missing and how to get it, so
 the suite runs everywhere and the C and QEMU paths run wherever the tools are present.
-These skips are the machine's, not an issue's: no issue removes them; `.ci/run` installs
+These skips are the machine's: no issue removes them; `.ci/run` installs
 the tools, so CI runs every C and QEMU test.
 """
 
@@ -19,7 +19,7 @@ ARM_GCC = "arm-none-eabi-gcc"
 QEMU = "qemu-system-arm"
 APT_HINT = (
     "apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm; "
-    "the machine's tools, not an issue: .ci/run installs them"
+    "the machine's tools: no issue removes this skip, .ci/run installs them"
 )
 
 
@@ -28,7 +28,9 @@ def clib() -> ctypes.CDLL:
     """The native build of firmware_c/ (built on first use)."""
     problem = c_law.toolchain_problem()
     if problem is not None:
-        pytest.skip(f"C firmware tests skipped: {problem} (the machine's tools, not an issue)")
+        pytest.skip(
+            f"C firmware tests skipped: {problem} (the machine's tools: no issue removes this skip)"
+        )
     return c_law.load_library()
 
 
@@ -40,7 +42,7 @@ def arm_toolchain() -> str:
     if c_law.toolchain_problem() is not None:
         pytest.skip(
             f"STM32 cross-build tests skipped: {c_law.toolchain_problem()} "
-            "(the machine's tools, not an issue)"
+            "(the machine's tools: no issue removes this skip)"
         )
     return "arm-none-eabi-"
 

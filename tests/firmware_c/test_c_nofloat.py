@@ -67,8 +67,8 @@ def _code_of(src: str) -> str:
 
 @pytest.mark.skipif(
     platform.machine() not in ("x86_64", "AMD64", "aarch64", "arm64"),
-    reason="-mgeneral-regs-only is a gcc option of x86-64 and AArch64 hosts (the host, not an "
-    "issue: the STM32 build's own no-float check, test_c_stm32, runs everywhere)",
+    reason="-mgeneral-regs-only is a gcc option of x86-64 and AArch64 hosts (the host: no issue "
+    "removes this skip; the STM32 build's own no-float check, test_c_stm32, runs everywhere)",
 )
 def test_control_path_compiles_without_floating_point_registers(clib: ctypes.CDLL) -> None:
     out = c_law.run_make("nofloat")

@@ -78,15 +78,16 @@ def runs(
     if host is None:
         pytest.skip(
             "real-time QEMU criteria skipped: the machine gives no CPU accounting "
-            "(/proc/stat), so a busy host cannot be told from a slow image"
+            "(/proc/stat), so a busy host cannot be told from a slow image (the platform: "
+            "no issue removes this skip)"
         )
     other, world_missed = host["other_cpus"], q["realtime"]["timing"]["world"]["missed_periods"]
     if other > OTHER_CPUS or world_missed:
         pytest.skip(
             "real-time QEMU criteria skipped: the machine was busy (the host's other work "
             f"beside the run {other} CPUs of {os.cpu_count()}, at most {OTHER_CPUS} "
-            f"allowed; the world's missed periods {world_missed}): the machine's load, "
-            "not an issue"
+            f"allowed; the world's missed periods {world_missed}): the machine's load: "
+            "no issue removes this skip"
         )
     yield {"qemu": q, "fixed": f}
 

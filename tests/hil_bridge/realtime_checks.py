@@ -27,5 +27,5 @@ def skip_if_starved(summary: dict[str, Any]) -> None:
             f"real-time run starved by the machine: {missed} missed periods (world "
             f"{timing['world'].get('missed_periods')}, firmware {stm32.get('missed_periods')}); "
             f"the host's other work beside it {other if other is not None else 'unknown'} "
-            f"CPUs of {os.cpu_count()}: the machine's load, not an issue"
+            f"CPUs of {os.cpu_count()}: the machine's load: no issue removes this skip"
         )

@@ -99,9 +99,10 @@ def test_out_on_a_read_only_directory_is_refused_before_the_run(
     ro.chmod(0o555)
     try:
         if writable(ro):
-            # the user, not an issue: root ignores the mode bits (issue 8 made the check)
+            # the user's rights: root ignores the mode bits (issue 8 made the check)
             pytest.skip(
-                "this user writes into a mode-555 directory anyway (root): the user, not an issue"
+                "this user writes into a mode-555 directory anyway (root): the user's rights: "
+                "no issue removes this skip"
             )
         argv = ["run", "spiral", *SHORT, "--set", "output.mcap=false", "--out", str(ro)]
         assert cli.main(argv) == 2

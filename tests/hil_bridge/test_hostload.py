@@ -42,7 +42,10 @@ def test_the_runs_own_work_is_not_the_hosts_other_work() -> None:
 def test_a_reaped_child_counts_as_the_runs_own() -> None:
     """A CPU-bound child the run waited for is its own work, not the host's."""
     if hostload.machine_busy_s() is None:
-        pytest.skip("this machine has no Linux /proc/stat: the run's host figures are null")
+        pytest.skip(
+            "this machine has no Linux /proc/stat: the run's host figures are null "
+            "(the platform: no issue removes this skip)"
+        )
     before = hostload.snapshot()
     spin = "import time\nt = time.process_time()\nwhile time.process_time() - t < 0.4: pass"
     subprocess.run([sys.executable, "-c", spin], check=True)

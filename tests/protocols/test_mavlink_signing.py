@@ -103,8 +103,9 @@ def test_forged_far_future_frame_does_not_lock_out_the_genuine_sender() -> None:
 
 @pytest.mark.skipif(
     pymavlink.__version__ != "2.4.50",
-    reason="pins the pymavlink 2.4.50 signing defect that our receiver works around (issue "
-    "4, the links); another version may have fixed it, and this check then has no subject",
+    reason="pins the pymavlink 2.4.50 signing defect that our receiver works around; another "
+    "version may have fixed it, and this check then has no subject (the installed pymavlink: "
+    "no issue removes this skip)",
 )
 def test_pymavlink_2_4_50_is_locked_out_by_the_same_forgery() -> None:
     # Why the receiver verifies the signature itself: pymavlink stores the forged
