@@ -117,4 +117,12 @@ def test_ground_station_sees_telemetry_and_only_signed_commands_act(tmp_path: Pa
     links = rr.run.summary.as_dict()["realtime"]["links"]
     assert links["stm32_mavlink_receiver"]["unsigned"] == 1
     assert links["gcs"]["bytes_in"] > 0 and links["gcs"]["bytes_out"] > 0
-    assert rr.run.summary.as_dict()["firmware_state"]["final"] == "TRACKING"
+    summary = rr.run.summary.as_dict()
+    # on failure, what the run measured: the firmware's states, stale inputs, the host
+    seen_by_run = {
+        "firmware_state": summary["firmware_state"],
+        "stale": {k: v["stale_ticks"] for k, v in summary["timing"]["freshness"].items()},
+        "host": summary["realtime"]["timing"]["host"],
+        "gcs_result": result,
+    }
+    assert summary["firmware_state"]["final"] == "TRACKING", seen_by_run
